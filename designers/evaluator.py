@@ -32,16 +32,16 @@ from swarm_envs.engine import Engine
 from swarm_envs.mission import Mission
 
 MAX_BATCH = 64  # arenas per engine batch: the engine's sweet spot (benchmarks/engine.py)
-MIN_BATCH = 8
+MIN_BATCH = 16
 
 
 def batch_sizes(n_pairs: int, max_batch: int = MAX_BATCH) -> list[int]:
     """How ``n_pairs`` runs are cut into batches: a function of n_pairs only.
 
-    Small calls are cut in up to 8 batches so several workers share them; large ones in batches
-    of ``max_batch``.
+    Small calls are cut in up to 4 batches so that several workers share them; large ones in
+    batches of ``max_batch``.
     """
-    size = min(max_batch, max(MIN_BATCH, math.ceil(n_pairs / 8)))
+    size = min(max_batch, max(MIN_BATCH, math.ceil(n_pairs / 4)))
     sizes = [size] * (n_pairs // size)
     if n_pairs % size:
         sizes.append(n_pairs % size)
