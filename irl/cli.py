@@ -155,29 +155,44 @@ def cmd_design(args: argparse.Namespace) -> None:
             print(f"designed controller (score {result.score:.2f}) written to {out / 'controller.json'}")
             _report_fresh(mission, result.controller, ev, out, args.eval_seeds)
             return
-        from irl import learn_from_demonstrations
+        _design_from_demos(args, mission, design, ev, out)
 
-        learn_from_demonstrations(
-            mission,
-            demos=None if args.demos == "" else args.demos,
-            designer=design,
-            evaluator=ev,
-            budget=args.budget,
-            iterations=args.iterations,
-            seed=args.seed,
-            out_dir=out,
-            resume=args.resume,
-            solver=args.solver,
-            eval_seeds=args.eval_seeds,
-        )
+
+def _design_from_demos(args: argparse.Namespace, mission: Any, design: Any, ev: Any, out: Path) -> None:
+    """Demo-Cho: apprenticeship learning around ``design``, from the demonstrations alone."""
+    import irl
+    from irl.apprenticeship import ApprenticeshipConfig
+    from irl.plots import plot_result
+
+    path = irl.shipped_demonstrations(mission.name) if args.demos == "" else Path(args.demos)
+    demos = irl.load_demonstrations(path, mission)
+    config = ApprenticeshipConfig(iterations=args.iterations, budget=args.budget, solver=args.solver)
+    result = irl.learn(
+        mission,
+        demos,
+        irl.landmark_features(mission),
+        design,
+        ev,
+        seed=args.seed,
+        out_dir=out,
+        resume=args.resume,
+        config=config,
+    )
+    pictures = plot_result(result, mission, demos, out)
+    print(f"chosen controller: iteration {result.chosen}, ||mu_E - mu|| = {result.distances[result.chosen]:.4f}")
+    _report_fresh(mission, result.controller, ev, out, args.eval_seeds)
+    print("pictures: " + ", ".join(str(p) for p in pictures))
 
 
 def _report_fresh(mission: Any, spec: Any, ev: Any, out: Path, n: int) -> None:
-    """F of the designed controller over fresh seeds, never used while designing."""
+    """F of the designed controller over fresh seeds, never used while designing; saves both."""
+    from designers.base import save_controller
+
     seeds = list(range(10**6, 10**6 + n))
     scores = ev.run([spec] * n, seeds).mission_scores
     summary = {"mission": mission.name, "seeds": seeds, "scores": scores.tolist(), "median": float(np.median(scores))}
     (out / "fresh_scores.json").write_text(json.dumps(summary, indent=2) + "\n")
+    save_controller(spec, out / "controller.json")
     print(f"F over {n} fresh seeds: median {np.median(scores):.2f}, mean {np.mean(scores):.2f}")
 
 

@@ -196,7 +196,8 @@ class Engine:
         a = np.asarray(actions, dtype=float)
         if a.shape != (self.n_arenas, self.n_robots, 2):
             raise ActionError(
-                f"actions must have shape (n_arenas, n_robots, 2) = ({self.n_arenas}, {self.n_robots}, 2), got {a.shape}."
+                f"actions must have shape (n_arenas, n_robots, 2) = ({self.n_arenas}, {self.n_robots}, 2), "
+                f"got {a.shape}."
             )
         if np.isnan(a).any():
             raise ActionError("actions contain NaN; every wheel command must be a number in [-1, 1].")

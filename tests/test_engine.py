@@ -82,7 +82,7 @@ def test_ground_class_after_window(xy, expected):
 
 def test_ground_window_with_noise_reads_black_mostly():
     eng = Engine(load_mission("aac", swarm_size=1), 1, wheel_noise=0.0)
-    obs = eng.reset([3], positions=np.array([[[0.0, 0.6]]]), headings=np.zeros((1, 1)))
+    eng.reset([3], positions=np.array([[[0.0, 0.6]]]), headings=np.zeros((1, 1)))
     seen = [eng.step(np.zeros((1, 1, 2)))[0, 0, 16] for _ in range(200)]
     # P(reading < 0.03) = 0.8 per sample; "more than 10 of 15" then holds ~84 % of the time.
     assert set(seen) <= {0.0, 0.5} and 0.7 < np.mean(np.array(seen) == 0) < 0.95
