@@ -53,10 +53,20 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
+from numba import njit
 
 from designers.base import Actions, Observations, register_family
 from swarm_envs.errors import ControllerError, did_you_mean
-from swarm_envs.observation import ATTRACTION, GROUND, LIGHT, NEIGHBOURS, OBS_SIZE, PROXIMITY, aggregate
+from swarm_envs.observation import (
+    ATTRACTION,
+    GROUND,
+    LIGHT,
+    NEIGHBOURS,
+    OBS_SIZE,
+    PROXIMITY,
+    SENSOR_DIRECTIONS,
+    aggregate,
+)
 from swarm_envs.random import ArenaUniforms
 
 MAX_STATES = 4
@@ -613,11 +623,140 @@ def firing_probability(
     )
 
 
+# One step of every robot, compiled. Why: at 64 arenas x 20 robots the numpy version (kept below as
+# ``PFSMPolicy._act_numpy``, the reference the tests hold this kernel to) spent ~1 ms a step, more
+# than the physics, on dozens of small array operations that evaluate every behaviour and condition
+# for every robot. One loop over (arena, robot) runs only the active behaviour and the active state's
+# transitions, with the same uniforms, each used as there, and the same formulas. It skips the trip
+# through polar form (length * cos(arctan2(y, x)) is x) and takes sqrt for hypot: the two agree to
+# float rounding, which the thresholds' _EPS slack absorbs (tests: same states, actions to 1e-6).
+
+_PROX0, _LIGHT0, _GROUND0, _ATTRACTION0 = PROXIMITY.start, LIGHT.start, GROUND.start, ATTRACTION.start
+_ORDER_KEY0 = 1  # u[..., 1:5], the transitions' order keys; u[..., 0] is the turn length
+_FIRING_TEST0 = 1 + MAX_TRANSITIONS  # u[..., 5:9], the transitions' firing tests
+
+
+@njit(cache=True, inline="always")
+def _vector_sum(obs, b, i, start, directions):
+    """The vector sum (x, y) of one robot's 8 readings from obs[b, i, start]: ``aggregate`` unpolarised."""
+    x = 0.0
+    y = 0.0
+    for s in range(directions.shape[0]):
+        r = np.float64(obs[b, i, start + s])
+        x += r * directions[s, 0]
+        y += r * directions[s, 1]
+    return x, y
+
+
+@njit(cache=True, inline="always")
+def _firing_one(condition, param, eta, ground, neighbours, black, white):
+    """``firing_probability`` of one transition; black, white: the thresholds in ground's dtype."""
+    if condition == BLACK_FLOOR:
+        return param if ground <= black else 0.0
+    if condition == GRAY_FLOOR:
+        return param if black < ground < white else 0.0
+    if condition == WHITE_FLOOR:
+        return param if ground >= white else 0.0
+    if condition == FIXED_PROBABILITY:
+        return param
+    logistic = 1.0 / (1.0 + math.exp(eta * (param - neighbours)))  # exp overflow -> inf -> 0
+    return logistic if condition == NEIGHBOR_COUNT else 1.0 - logistic
+
+
+@njit(cache=True)
+def _pfsm_step(
+    obs, u, black, white, directions, behaviour, param, t_valid, t_target, t_condition, t_param, t_eta,
+    state, steps, turn, turn_dir, out,
+):  # fmt: skip
+    """Advance every robot one step (state, steps, turn, turn_dir in place); its wheels into out (B, N, 2).
+
+    Same step as ``PFSMPolicy._act_numpy``: reset exploration on entry, run the behaviour, then from
+    the second step in a state on, of the transitions that fire the one with the smallest key wins.
+    """
+    n_arenas, n_robots = state.shape
+    for b in range(n_arenas):
+        for i in range(n_robots):
+            k = state[b, i]
+            entered = steps[b, i] == 0
+            if entered:
+                turn[b, i] = 0  # resetting exploration: it starts walking straight
+            beh = behaviour[b, k]
+            p = param[b, k]  # tau or alpha
+
+            if beh == STOP:
+                left = 0.0
+                right = 0.0
+            elif beh == EXPLORATION:
+                px, py = _vector_sum(obs, b, i, _PROX0, directions)
+                # the aggregated proximity has value >= 0.1 at an angle in [-pi/2, pi/2], with the
+                # same slack: |angle| <= pi/2 + eps is x >= -sin(eps) * length, and sin(eps) = eps
+                prox_len = math.sqrt(px * px + py * py)  # hypot to rounding, and 7x cheaper
+                ahead = prox_len >= PROXIMITY_THRESHOLD - _EPS and px >= -_EPS * prox_len
+                if turn[b, i] == 0 and ahead:
+                    turn[b, i] = np.int64(min(math.floor(u[b, i, 0] * (p + 1.0)), p))
+                    turn_dir[b, i] = 1 if py < 0 else -1  # obstacle on the left (angle >= 0) -> turn right
+                if turn[b, i] > 0:
+                    turn[b, i] -= 1
+                    left = np.float64(-turn_dir[b, i])
+                    right = np.float64(turn_dir[b, i])
+                else:
+                    left = 1.0
+                    right = 1.0
+            else:
+                px, py = _vector_sum(obs, b, i, _PROX0, directions)
+                if beh == PHOTOTAXIS or beh == ANTI_PHOTOTAXIS:
+                    lx, ly = _vector_sum(obs, b, i, _LIGHT0, directions)
+                    sign = 1.0 if beh == PHOTOTAXIS else -1.0
+                    vx = sign * lx - 5.0 * px  # the raw vector sum of the proximity readings
+                    vy = sign * ly - 5.0 * py
+                else:
+                    prox_len = math.sqrt(px * px + py * py)
+                    capped = 1.0 if prox_len <= 1.0 else 1.0 / prox_len  # reference model: length capped at 1
+                    alpha = p if beh == ATTRACTION_B else -p
+                    weight = 6.0 if beh == ATTRACTION_B else 5.0
+                    vx = alpha * np.float64(obs[b, i, _ATTRACTION0]) - weight * (px * capped)
+                    vy = alpha * np.float64(obs[b, i, _ATTRACTION0 + 1]) - weight * (py * capped)
+                length = math.sqrt(vx * vx + vy * vy)
+                if length < FALLBACK_LENGTH:  # nothing worth following: straight ahead
+                    vx, vy, length = 1.0, 0.0, 1.0
+                cos = vx / length if length > 0 else 1.0  # vector_to_wheels
+                if vy > 0:
+                    left, right = cos, 1.0
+                else:
+                    left, right = 1.0, cos
+            out[b, i, 0] = min(1.0, max(-1.0, left))
+            out[b, i, 1] = min(1.0, max(-1.0, right))
+
+            moved = False
+            if not entered:
+                ground = np.float64(obs[b, i, _GROUND0])  # all three report the windowed class
+                neighbours = np.float64(obs[b, i, NEIGHBOURS])
+                best_key = np.inf
+                first = 0
+                for j in range(MAX_TRANSITIONS):
+                    if not t_valid[b, k, j]:
+                        continue
+                    probability = _firing_one(
+                        t_condition[b, k, j], t_param[b, k, j], t_eta[b, k, j], ground, neighbours, black, white
+                    )
+                    key = u[b, i, _ORDER_KEY0 + j]
+                    if u[b, i, _FIRING_TEST0 + j] < probability and key < best_key:  # ties: the first, as argmin
+                        best_key = key
+                        first = j
+                        moved = True
+            if moved:
+                state[b, i] = t_target[b, k, first]
+                steps[b, i] = 0
+            else:
+                steps[b, i] += 1
+
+
 class PFSMPolicy:
-    """Runs ``specs[b]`` in arena b for every robot, all arenas and robots with array operations.
+    """Runs ``specs[b]`` in arena b for every robot, all arenas and robots in one compiled step.
 
     The PFSMs are packed into padded arrays (4 states x 4 transitions, a mask for the real ones);
     each robot keeps its current state, its steps in that state and its exploration turn.
+    ``act`` runs ``_pfsm_step``; ``_act_numpy`` is the same step in array operations, the reference.
     """
 
     def __init__(self, specs: Sequence[PFSM]):
@@ -670,12 +809,31 @@ class PFSMPolicy:
 
     def act(self, obs: Observations) -> Actions:
         """Actions (B, N, 2) in [-1, 1] for observations (B, N, 22); advances every robot one step."""
+        obs, u = self._step_inputs(obs)
+        # The floor thresholds in the observations' dtype (a float32 0.1 is black), as float64 exactly.
+        black, white = (float(np.asarray(v, obs.dtype)) for v in (BLACK_MAX, WHITE_MIN))
+        if obs.dtype not in (np.float32, np.float64):
+            obs = obs.astype(np.float64)  # what the array operations compute in; one compiled kernel less
+        out = np.empty((*self._state.shape, 2), np.float32)
+        _pfsm_step(
+            np.ascontiguousarray(obs), u, black, white, SENSOR_DIRECTIONS,
+            self._behaviour, self._param, self._t_valid, self._t_target, self._t_condition, self._t_param,
+            self._t_eta, self._state, self._steps, self._turn, self._turn_dir, out,
+        )  # fmt: skip
+        return out
+
+    def _step_inputs(self, obs: Observations) -> tuple[np.ndarray, np.ndarray]:
+        """The checked observations and this step's uniforms (B, N, _DRAWS)."""
         self._check_reset()
         obs = np.asarray(obs)
         expected = (*self._state.shape, OBS_SIZE)
         if obs.shape != expected:
             raise ControllerError(f"PFSMPolicy.act: observations must have shape {expected}, got {obs.shape}.")
-        u = self._uniforms.next()  # (B, N, _DRAWS): [turn length, 4 order keys, 4 firing tests]
+        return obs, self._uniforms.next()  # u: [turn length, 4 order keys, 4 firing tests]
+
+    def _act_numpy(self, obs: Observations) -> Actions:
+        """``act`` in array operations: the reference implementation that ``_pfsm_step`` must match."""
+        obs, u = self._step_inputs(obs)
         entered = self._steps == 0
         self._turn[entered] = 0  # resetting exploration: it starts walking straight
         wheels = self._behaviours(obs, u[..., 0])

@@ -457,3 +457,43 @@ def test_policy_rejects_bad_calls() -> None:
         pol.act(obs(1, 3))
     with pytest.raises(ControllerError, match="must be a PFSM"):
         PFSMPolicy(["--nstates 1 --s0 1"])
+
+
+# --------------------------------------------------------------------------------------------
+# The compiled step against the numpy reference
+# --------------------------------------------------------------------------------------------
+
+
+def _realistic_obs(rng: np.random.Generator, b: int, n: int, dtype: type) -> np.ndarray:
+    """Observations like the engine's: sparse proximity (often >= 0.1 ahead, sometimes > 1 in all),
+    light in [0, 1], ground classes and the exact thresholds, 0..10 neighbours, small attraction."""
+    o = np.zeros((b, n, OBS_SIZE), dtype)
+    o[..., PROXIMITY] = rng.random((b, n, 8)) * (rng.random((b, n, 8)) < 0.3)
+    o[..., LIGHT] = rng.random((b, n, 8)) * (rng.random((b, n, 1)) < 0.8)
+    o[..., GROUND] = rng.choice([0.0, 0.5, 1.0, 0.1, 0.95], p=[0.3, 0.3, 0.3, 0.05, 0.05], size=(b, n, 1))
+    o[..., NEIGHBOURS] = rng.integers(0, 11, size=(b, n))
+    o[..., ATTRACTION] = rng.normal(0.0, 0.1, size=(b, n, 2)) * (rng.random((b, n, 1)) < 0.7)
+    return o
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_compiled_step_matches_the_numpy_reference(dtype: type) -> None:
+    rng = np.random.default_rng(11)
+    specs = [random_pfsm(rng) for _ in range(60)] + [parse_pfsm(text) for text in EXAMPLES.values()]
+    n, seeds = 12, list(range(500, 500 + len(specs)))
+    fast, reference = policy(specs, n=n, seeds=seeds), policy(specs, n=n, seeds=seeds)
+    ran, moves, turns = set(), 0, 0
+    for _ in range(300):
+        o = _realistic_obs(rng, len(specs), n, dtype)
+        before = fast.current_state
+        ran.update(fast._behaviour[np.arange(len(specs))[:, None], before].ravel().tolist())
+        a = fast.act(o)
+        assert a.dtype == np.float32 and a.shape == (len(specs), n, 2)
+        np.testing.assert_allclose(a, reference._act_numpy(o), rtol=0, atol=1e-6)
+        np.testing.assert_array_equal(fast.current_state, reference.current_state)
+        np.testing.assert_array_equal(fast._steps, reference._steps)
+        np.testing.assert_array_equal(fast._turn, reference._turn)
+        np.testing.assert_array_equal(fast._turn_dir, reference._turn_dir)
+        moves += int((fast.current_state != before).sum())
+        turns += int((fast._turn > 0).sum())
+    assert ran == set(range(6)) and moves > 1000 and turns > 1000  # every path of the step was run

@@ -1,0 +1,81 @@
+"""How good designs are: median F over 20 fresh seeds, per mission and controller.
+
+    python benchmarks/designs.py                                   # 10,000-run designs, 4 missions
+    python benchmarks/designs.py --missions aac --budget 2000 --designers chocolate evostick ppo
+
+Designs are stored under --runs (default runs/bench) and resumed or reused when the table is made
+again, so an interrupted benchmark loses at most one iteration. Every controller, designed or
+built in (SPEC §3's example PFSMs, the all-zero network), is scored on the same fresh seeds,
+which no design saw.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from designers.automode import EXAMPLES, parse_pfsm
+from designers.base import MissionObjective, load_controller
+from designers.evaluator import Evaluator
+from designers.network import Network
+from designers.store import DesignStore
+from swarm_envs.mission import load_mission
+
+FRESH = 10**6  # fresh seeds start here; designers draw theirs from their own generators
+
+
+def designed(mission, name: str, budget: int, seed: int, ev: Evaluator, runs: Path):
+    """The controller of a stored design, designing (or resuming) it first if needed."""
+    from irl.cli import _designer
+
+    out = runs / f"{mission.name}-{name}-b{budget}-s{seed}"
+    if (out / "scores.json").exists():
+        return load_controller(out), None
+    t0 = time.perf_counter()
+    resume = DesignStore(out).has_state() if out.exists() else False
+    result = _designer(name)(mission, MissionObjective(), budget, seed, ev, out_dir=out, resume=resume)
+    return result.controller, time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--missions", nargs="+", default=["homing", "aac", "sac", "cfa"])
+    ap.add_argument("--designers", nargs="+", default=["chocolate", "evostick"])
+    ap.add_argument("--budget", type=int, default=10_000)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--seeds", type=int, default=20, help="fresh seeds per controller")
+    ap.add_argument("--runs", type=Path, default=Path("runs/bench"))
+    ap.add_argument("--workers", type=int, default=None)
+    args = ap.parse_args()
+
+    baselines = {name: parse_pfsm(s) for name, s in EXAMPLES.items()}
+    baselines["zero-network"] = Network.zeros()
+    table = []
+    for mname in args.missions:
+        mission = load_mission(mname)
+        with Evaluator(mission, workers=args.workers) as ev:
+            controllers = {}
+            for d in args.designers:
+                spec, seconds = designed(mission, d, args.budget, args.seed, ev, args.runs)
+                controllers[f"{d} ({args.budget} runs)"] = spec
+                if seconds is not None:
+                    print(f"{mname}: {d} designed in {seconds:.0f} s", flush=True)
+            controllers.update(baselines)
+            seeds = list(range(FRESH, FRESH + args.seeds))
+            for label, spec in controllers.items():
+                f = ev.run([spec] * len(seeds), seeds).mission_scores
+                table.append((mname, label, float(np.median(f)), float(np.mean(f)), float(f.max())))
+    print(f"\nmedian F over {args.seeds} fresh seeds (seeds {FRESH}..{FRESH + args.seeds - 1})")
+    print(f"{'mission':<8} {'controller':<26}{'median F':>10}{'mean F':>10}{'best':>10}")
+    for row in table:
+        print(f"{row[0]:<8} {row[1]:<26}{row[2]:>10.1f}{row[3]:>10.1f}{row[4]:>10.1f}")
+    args.runs.mkdir(parents=True, exist_ok=True)
+    (args.runs / "table.json").write_text(json.dumps(table, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
