@@ -16,8 +16,11 @@ $(VENV)/.installed: pyproject.toml constraints.txt
 	$(BIN)/pip install --quiet -c constraints.txt -e ".[dev]"
 	touch $@
 
+# The main job: design a Homing controller from the shipped demonstrations alone (Demo-Cho),
+# small enough to finish in a few minutes on 2 cores; the results land in runs/demo/.
 demo: install
-	$(BIN)/swarm-demo run aac --controller exploration --seeds 1-10
+	$(BIN)/swarm-demo design homing --demos --designer chocolate --iterations 4 --budget 1000 \
+		--seed 1 --out runs/demo --resume
 
 test: install
 	$(BIN)/python -m pytest

@@ -12,8 +12,9 @@ wall time (pickling, process communication, workers waiting for the last batch o
 from __future__ import annotations
 
 import argparse
-import tempfile
+import shutil
 import time
+from pathlib import Path
 
 from designers.base import MissionObjective
 from designers.evaluator import Evaluator
@@ -27,6 +28,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--designers", nargs="+", default=["chocolate", "evostick"])
+    ap.add_argument("--runs", type=Path, default=Path("runs/bench"), help="where the designs are kept")
     args = ap.parse_args()
     from irl.cli import _designer
 
@@ -34,7 +36,10 @@ def main() -> None:
     rows = []
     for name in args.designers:
         design = _designer(name)
-        with Evaluator(mission, workers=args.workers) as ev, tempfile.TemporaryDirectory() as out:
+        # Kept where benchmarks/designs.py looks, so the quality table reuses these designs.
+        out = args.runs / f"{mission.name}-{name}-b{args.budget}-s{args.seed}"
+        shutil.rmtree(out, ignore_errors=True)
+        with Evaluator(mission, workers=args.workers) as ev:
             t0 = time.perf_counter()
             result = design(mission, MissionObjective(), args.budget, args.seed, ev, out_dir=out, progress=False)
             wall = time.perf_counter() - t0

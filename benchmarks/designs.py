@@ -13,32 +13,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 
 import numpy as np
+from common import FRESH, designed
 
 from designers.automode import EXAMPLES, parse_pfsm
-from designers.base import MissionObjective, load_controller
 from designers.evaluator import Evaluator
 from designers.network import Network
-from designers.store import DesignStore
 from swarm_envs.mission import load_mission
-
-FRESH = 10**6  # fresh seeds start here; designers draw theirs from their own generators
-
-
-def designed(mission, name: str, budget: int, seed: int, ev: Evaluator, runs: Path):
-    """The controller of a stored design, designing (or resuming) it first if needed."""
-    from irl.cli import _designer
-
-    out = runs / f"{mission.name}-{name}-b{budget}-s{seed}"
-    if (out / "scores.json").exists():
-        return load_controller(out), None
-    t0 = time.perf_counter()
-    resume = DesignStore(out).has_state() if out.exists() else False
-    result = _designer(name)(mission, MissionObjective(), budget, seed, ev, out_dir=out, resume=resume)
-    return result.controller, time.perf_counter() - t0
 
 
 def main() -> None:

@@ -8,7 +8,7 @@ Type aliases (shapes are part of the contract)::
 A *controller spec* is plain, picklable, immutable data describing one controller (a PFSM, a set of
 network weights, a policy file). A *policy* runs a batch of specs of one family, one spec per arena,
 with array operations over (B, N): ``policy = family.make_policy(specs)``, then
-``policy.reset(seeds)`` and ``actions = policy.act(obs)`` every control step.
+``policy.reset(n_robots, seeds)`` and ``actions = policy.act(obs)`` every control step.
 
 An *objective* turns what a run produced into one score per arena. The mission's own F and the IRL
 reward w . phi(final positions) are both objectives.
@@ -16,6 +16,7 @@ reward w . phi(final positions) are both objectives.
 
 from __future__ import annotations
 
+import importlib
 import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -77,6 +78,12 @@ def controller_to_json(spec: ControllerSpec) -> dict[str, Any]:
 def controller_from_json(data: dict[str, Any], source: str = "<json>") -> ControllerSpec:
     _ensure_families()
     family = data.get("family")
+    if isinstance(family, str) and family not in _FAMILIES and family.isidentifier():
+        # Families outside the built-ins (ppo: torch and SB3) register when their module loads.
+        try:
+            importlib.import_module(f"designers.{family}")
+        except ModuleNotFoundError:
+            pass
     if family not in _FAMILIES:
         raise ControllerError(f"{source}: 'family' must be one of {sorted(_FAMILIES)}, got {family!r}.")
     body = {k: v for k, v in data.items() if k != "family"}
