@@ -1,7 +1,10 @@
 """How good designs are: median F over 20 fresh seeds, per mission and controller.
 
     python benchmarks/designs.py                                   # 10,000-run designs, 4 missions
-    python benchmarks/designs.py --missions aac --budget 2000 --designers chocolate evostick ppo
+    python benchmarks/designs.py --missions aac homing --designers chocolate evostick ppo:500
+
+A designer may carry its own budget (``ppo:500``); the others take --budget. For PPO the table
+also scores its untrained policy (the initial network of the same design), to show what training gained.
 
 Designs are stored under --runs (default runs/bench) and resumed or reused when the table is made
 again, so an interrupted benchmark loses at most one iteration. Every controller, designed or
@@ -42,11 +45,18 @@ def main() -> None:
         mission = load_mission(mname)
         with Evaluator(mission, workers=args.workers) as ev:
             controllers = {}
-            for d in args.designers:
-                spec, seconds = designed(mission, d, args.budget, args.seed, ev, args.runs)
-                controllers[f"{d} ({args.budget} runs)"] = spec
+            for entry in args.designers:
+                d, _, b = entry.partition(":")
+                budget = int(b) if b else args.budget
+                spec, seconds = designed(mission, d, budget, args.seed, ev, args.runs)
+                controllers[f"{d} ({budget} runs)"] = spec
                 if seconds is not None:
                     print(f"{mname}: {d} designed in {seconds:.0f} s", flush=True)
+                if d == "ppo":
+                    from designers.ppo import PPOPolicySpec
+
+                    untrained = Path(spec.model_path).parent / "checkpoints" / "untrained.zip"
+                    controllers["ppo (untrained)"] = PPOPolicySpec(str(untrained))
             controllers.update(baselines)
             seeds = list(range(FRESH, FRESH + args.seeds))
             for label, spec in controllers.items():

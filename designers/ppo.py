@@ -799,6 +799,9 @@ def design(
                 device=config.device,
                 verbose=0,
             )
+            # The untrained policy, kept so that what training gained can be measured against it.
+            (store.path / "checkpoints").mkdir(parents=True, exist_ok=True)
+            model.save(store.path / "checkpoints" / "untrained.zip")
         else:
             ck = store.path / "checkpoints"
             if norm_file is not None:
