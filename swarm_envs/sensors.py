@@ -42,6 +42,9 @@ _CHANNELS = 19
 _SALT_WHEEL = np.uint64(0x5851F42D4C957F2D)
 _SALT_RAB = np.uint64(0x14057B7EF767814F)
 
+# Fast-math without the no-NaN / no-inf assumptions: the kernels compare with inf on purpose.
+_FAST = {"contract", "arcp", "nsz", "afn", "reassoc"}
+
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
@@ -112,7 +115,8 @@ def _ray_segment(ox, oy, ux, uy, length, x0, y0, x1, y1):
 
 
 @njit(cache=True, inline="always")
-def _point_segment_dist(px, py, x0, y0, x1, y1):
+def _point_segment_dist2(px, py, x0, y0, x1, y1):
+    """Squared distance from a point to a segment."""
     ex = x1 - x0
     ey = y1 - y0
     ll = ex * ex + ey * ey
@@ -120,7 +124,7 @@ def _point_segment_dist(px, py, x0, y0, x1, y1):
     s = min(1.0, max(0.0, s))
     dx = x0 + s * ex - px
     dy = y0 + s * ey - py
-    return math.sqrt(dx * dx + dy * dy)
+    return dx * dx + dy * dy
 
 
 @njit(cache=True, inline="always")
@@ -160,7 +164,7 @@ def floor_at(x, y, kinds, params, colors):
     return g
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FAST)
 def sense(
     pos,  # (B, N, 2) arena-local positions
     heading,  # (B, N)
@@ -192,6 +196,8 @@ def sense(
     order = np.empty(N, np.int64)
     fill = np.empty(nc * nc, np.int64)
     hit = np.empty(8)
+    ray_x = np.empty(8)
+    ray_y = np.empty(8)
     ray_c = np.cos(RAY_ANGLES)
     ray_s = np.sin(RAY_ANGLES)
     rep = REPORT_ANGLES
@@ -224,14 +230,17 @@ def sense(
             ch = math.cos(h)
             sh = math.sin(h)
             base_c = (t * N + i) * _CHANNELS
+            for k in range(8):  # the rays' directions in the world frame
+                ray_x[k] = ch * ray_c[k] - sh * ray_s[k]
+                ray_y[k] = sh * ray_c[k] + ch * ray_s[k]
             # --- proximity: nearest hit along each ray ------------------------------------
             hit[:] = np.inf
             for s in range(S):
-                if _point_segment_dist(px, py, segs[s, 0], segs[s, 1], segs[s, 2], segs[s, 3]) > reach:
+                if _point_segment_dist2(px, py, segs[s, 0], segs[s, 1], segs[s, 2], segs[s, 3]) > reach * reach:
                     continue
                 for k in range(8):
-                    ux = ch * ray_c[k] - sh * ray_s[k]
-                    uy = sh * ray_c[k] + ch * ray_s[k]
+                    ux = ray_x[k]
+                    uy = ray_y[k]
                     d = _ray_segment(
                         px + R * ux, py + R * uy, ux, uy, PROX_RANGE, segs[s, 0], segs[s, 1], segs[s, 2], segs[s, 3]
                     )
@@ -258,8 +267,8 @@ def sense(
                         dist = math.sqrt(d2)
                         if dist < reach + R:
                             for k in range(8):
-                                ux = ch * ray_c[k] - sh * ray_s[k]
-                                uy = sh * ray_c[k] + ch * ray_s[k]
+                                ux = ray_x[k]
+                                uy = ray_y[k]
                                 fx = px + R * ux - pos[b, j, 0]
                                 fy = py + R * uy - pos[b, j, 1]
                                 bb = fx * ux + fy * uy
