@@ -62,6 +62,7 @@ from designers.racing import (
     integer,
     real,
 )
+from designers.store import open_design
 from swarm_envs.errors import ControllerError, DesignError
 
 logger = logging.getLogger(__name__)
@@ -114,8 +115,11 @@ def config_to_pfsm(config: Mapping[str, Any]) -> PFSM:
     states = []
     for k in range(n):
         b = int(config[f"S{k}"])
-        param = {EXPLORATION: config.get(f"RWM{k}"), ATTRACTION_B: config.get(f"ATT{k}"),
-                 REPULSION: config.get(f"REP{k}")}.get(b)
+        param = {
+            EXPLORATION: config.get(f"RWM{k}"),
+            ATTRACTION_B: config.get(f"ATT{k}"),
+            REPULSION: config.get(f"REP{k}"),
+        }.get(b)
         transitions = []
         for j in range(int(config.get(f"NumConn{k}") or 0) if n > 1 else 0):
             t = f"{k}x{j}"
@@ -214,25 +218,9 @@ def design(
     }
     initial_configs = [pfsm_to_config(p) for p in initial]
 
-    store = None
-    state: RacingState | None = None
-    if out_dir is None:
-        if resume:
-            raise DesignError("resume=True needs the 'out_dir' of the design to resume; pass out_dir=... .")
-    else:
-        from designers.store import DesignStore
-
-        store = DesignStore(out_dir)
-        if store.has_state() and not resume:
-            raise DesignError(
-                f"{out_dir} already holds a design. Pass resume=True (--resume) to continue it, or choose "
-                "another output directory."
-            )
-        if resume:
-            store.check_meta(meta)
-            state = store.load_state()
-            if state is not None and not isinstance(state, RacingState):
-                raise DesignError(f"{out_dir} holds the state of another designer, not Chocolate's.")
+    store, state = open_design(out_dir, meta, resume=resume)
+    if state is not None and not isinstance(state, RacingState):
+        raise DesignError(f"{out_dir} holds the state of another designer, not Chocolate's.")
 
     racer = IteratedRacing(space, int(budget), int(seed), config, state=state, initial=initial_configs)
     state = racer.state  # validates the budget (too small a budget fails here, before any file is written)
@@ -242,7 +230,6 @@ def design(
             store.reset_history(state.history)  # the state is the reference: drop a record it lacks
 
     with tqdm(total=budget, initial=state.budget_used, desc="Chocolate", unit="run", disable=not progress) as bar:
-
         pfsms: dict[tuple, PFSM] = {}  # a configuration is raced on many seeds: build its PFSM once
 
         def to_pfsm(c: dict[str, Any]) -> PFSM:
@@ -268,14 +255,22 @@ def design(
                 logger.info(
                     "Iteration %d finished: %d/%d runs, %d configurations raced on %d instances. "
                     "Best is configuration %d with mean %.6g over %d runs.",
-                    record["iteration"], record["budget_used"], budget, record["n_configurations"],
-                    record["instances_raced"], record["best_id"], record["best_score"],
+                    record["iteration"],
+                    record["budget_used"],
+                    budget,
+                    record["n_configurations"],
+                    record["instances_raced"],
+                    record["best_id"],
+                    record["best_score"],
                     record["elites"][0]["n_instances"],
                 )
         except KeyboardInterrupt:
             if store is not None:
-                logger.warning("Interrupted. %s holds the design after iteration %d; resume it with resume=True.",
-                               out_dir, racer.state.iteration - 1)
+                logger.warning(
+                    "Interrupted. %s holds the design after iteration %d; resume it with resume=True.",
+                    out_dir,
+                    racer.state.iteration - 1,
+                )
             raise
 
     if store is not None:
@@ -283,15 +278,18 @@ def design(
     result = racer.result()
     controller = config_to_pfsm(result.best)
     if store is not None:
-        store.write_result(controller, {
-            "objective": meta["objective"],
-            "score": result.best_score,
-            "n_runs": result.best_n_instances,
-            "budget_used": result.budget_used,
-            "iterations": len(result.history),
-            "stop_reason": result.stop_reason,
-            "configuration_id": result.best_id,
-        })
+        store.write_result(
+            controller,
+            {
+                "objective": meta["objective"],
+                "score": result.best_score,
+                "n_runs": result.best_n_instances,
+                "budget_used": result.budget_used,
+                "iterations": len(result.history),
+                "stop_reason": result.stop_reason,
+                "configuration_id": result.best_id,
+            },
+        )
     return DesignResult(controller=controller, score=result.best_score, history=result.history)
 
 

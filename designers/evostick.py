@@ -42,6 +42,7 @@ from tqdm.auto import tqdm
 
 from designers.base import DesignResult, Objective
 from designers.network import N_WEIGHTS, WEIGHT_BOUND, Network
+from designers.store import open_design
 from swarm_envs.errors import DesignError
 
 logger = logging.getLogger(__name__)
@@ -293,20 +294,9 @@ def design(
         "config": asdict(config),
     }
 
-    store = None
     evo: EvoStick | None = None
-    if out_dir is None:
-        if resume:
-            raise DesignError("resume=True needs the 'out_dir' of the design to resume; pass out_dir=... .")
-    else:
-        store = _open_store(out_dir)
-        state = store.load_state()
-        if state is not None and not resume:
-            raise DesignError(
-                f"{out_dir} already holds a design. Pass resume=True to continue it, or choose another out_dir."
-            )
-        if resume:
-            store.check_meta(meta, keys=_SAME_DESIGN)
+    store, state = open_design(out_dir, meta, resume=resume, keys=_SAME_DESIGN)
+    if store is not None:
         if state is not None:
             evo = EvoStick.from_state(state, config)
             if evo.generation_ > generations:
@@ -347,9 +337,3 @@ def design(
             controller, {"score": score, "objective": meta["objective"], "generation": evo.generation_ - 1}
         )
     return DesignResult(controller=controller, score=score, history=list(evo.history_))
-
-
-def _open_store(out_dir: str | Path) -> Any:
-    from designers.store import DesignStore  # imported late: only designs with an out_dir need it
-
-    return DesignStore(out_dir)

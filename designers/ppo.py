@@ -70,6 +70,7 @@ from designers.base import (
     RunOutcome,
     register_family,
 )
+from designers.store import open_design
 from swarm_envs.engine import Engine
 from swarm_envs.errors import ControllerError, DesignError
 from swarm_envs.mission import Mission
@@ -735,19 +736,10 @@ def design(
     }
 
     # --- the store: a new design, or the checkpoint to resume -----------------------------------
-    if out_dir is None:
-        if resume:
-            raise DesignError("resume=True needs the 'out_dir' of the design to resume; pass out_dir=... .")
+    if out_dir is None and not resume:
         out_dir = tempfile.mkdtemp(prefix=f"swarm-demo-ppo-{mission.name}-")
         logger.info("PPO design of %s stored in %s (out_dir=None: a new directory, kept).", mission.name, out_dir)
-    store = _open_store(out_dir)
-    state = store.load_state()
-    if state is not None and not resume:
-        raise DesignError(
-            f"{out_dir} already holds a design. Pass resume=True to continue it, or choose another out_dir."
-        )
-    if resume:
-        store.check_meta(meta, keys=_SAME_DESIGN)
+    store, state = open_design(out_dir, meta, resume=resume, keys=_SAME_DESIGN)
     history: list[dict[str, Any]] = []
     done = 0
     if state is not None:
@@ -943,9 +935,3 @@ def _checkpoint(store: Any, model: PPO, venv: VecEnv, rollouts: int, history: li
     for old in ck.iterdir():  # only the committed checkpoint is kept
         if old.name not in (model_file, norm_file):
             old.unlink()
-
-
-def _open_store(out_dir: str | Path) -> Any:
-    from designers.store import DesignStore
-
-    return DesignStore(out_dir)

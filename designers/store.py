@@ -204,3 +204,28 @@ class DesignStore:
 
     def read_scores(self) -> dict[str, Any] | None:
         return self._read_json(self.SCORES)
+
+
+def open_design(
+    out_dir: str | Path | None, meta: Mapping[str, Any], *, resume: bool, keys: Sequence[str] | None = None
+) -> tuple[DesignStore | None, Any]:
+    """The store of a design and its saved state (None for a new design), for every designer.
+
+    Refuses, naming both ways out, what cannot be what the caller means: ``resume`` without a
+    directory, a directory that holds a design without ``resume``, and resuming a design whose
+    meta (mission, budget, seed, ... or only ``keys``) differs from ``meta``.
+    """
+    if out_dir is None:
+        if resume:
+            raise DesignError("resume=True needs the 'out_dir' of the design to resume; pass out_dir=... .")
+        return None, None
+    store = DesignStore(out_dir)
+    state = store.load_state()
+    if state is not None and not resume:
+        raise DesignError(
+            f"{out_dir} already holds a design. Pass resume=True (--resume) to continue it, or choose another "
+            "output directory."
+        )
+    if resume:
+        store.check_meta(meta, keys=keys)
+    return store, state

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from designers import evostick
+import designers.store
 from designers.base import Policy, controller_from_json, load_controller, make_policy, save_controller
 from designers.evostick import EvoStick, EvoStickConfig, breed, design, mutate
 from designers.network import (
@@ -390,7 +390,7 @@ def test_resume_recovers_a_record_lost_after_the_state_was_saved(
             super().append_history(record)
 
     full = run(60 * 3, config=SMALL)
-    monkeypatch.setattr(evostick, "_open_store", LosingStore)
+    monkeypatch.setattr(designers.store, "DesignStore", LosingStore)
     with pytest.raises(KeyboardInterrupt):
         run(60 * 3, config=SMALL, out_dir=tmp_path)
     monkeypatch.undo()
