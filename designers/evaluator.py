@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 import time
 from collections.abc import Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
@@ -48,18 +49,21 @@ def batch_sizes(n_pairs: int, max_batch: int = MAX_BATCH) -> list[int]:
     return sizes
 
 
-_ENGINES: dict[tuple[Mission, int], Engine] = {}
+# Each worker keeps its engines (building one costs more than a short run). Per thread, so that a
+# thread pool's workers never share one.
+_LOCAL = threading.local()
 
 
 def run_batch(mission: Mission, specs: Sequence[ControllerSpec], seeds: Sequence[int]) -> tuple[RunOutcome, float]:
     """Run ``specs[b]`` on seed ``seeds[b]`` in arena b of one engine; returns the outcome and seconds."""
     t0 = time.perf_counter()
+    engines: dict[tuple[Mission, int], Engine] = _LOCAL.__dict__.setdefault("engines", {})
     key = (mission, len(specs))
-    engine = _ENGINES.get(key)
+    engine = engines.get(key)
     if engine is None:
-        if len(_ENGINES) > 8:
-            _ENGINES.clear()
-        engine = _ENGINES[key] = Engine(mission, len(specs))
+        if len(engines) > 8:
+            engines.clear()
+        engine = engines[key] = Engine(mission, len(specs))
     policy = make_policy(specs)
     policy.reset(mission.swarm_size, seeds)
     obs = engine.reset(seeds)
