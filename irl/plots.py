@@ -16,6 +16,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import PatchCollection
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 from matplotlib.patches import Circle as CirclePatch
 from matplotlib.patches import Polygon
 
@@ -77,6 +78,7 @@ def plot_convergence(margins: np.ndarray, distances: np.ndarray, path: str | Pat
         best = int(np.argmin(distances))
         ax.plot([best], [distances[best]], "*", ms=14, color="gold", mec="k", label=f"closest (iteration {best})")
     ax.set_xlabel("iteration")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("feature distance")
     ax.grid(alpha=0.3)
     ax.legend()
