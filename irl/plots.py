@@ -16,9 +16,9 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import PatchCollection
 from matplotlib.figure import Figure
-from matplotlib.ticker import MaxNLocator
 from matplotlib.patches import Circle as CirclePatch
 from matplotlib.patches import Polygon
+from matplotlib.ticker import MaxNLocator
 
 from irl.features import split_names
 from swarm_envs.mission import Circle, Mission, Rectangle
