@@ -194,8 +194,9 @@ def categorical(name: str, values: Iterable[Any], *, when: Callable | None = Non
     return Param(name, "categorical", values=tuple(values), condition=when)
 
 
-def integer(name: str, low: int, high: int, *, when: Callable | None = None,
-            high_ref: tuple[str, float] | None = None) -> Param:
+def integer(
+    name: str, low: int, high: int, *, when: Callable | None = None, high_ref: tuple[str, float] | None = None
+) -> Param:
     """An integer parameter in low..high (both included)."""
     return Param(name, "integer", low=int(low), high=int(high), condition=when, high_ref=high_ref)
 
@@ -409,8 +410,17 @@ def iteration_budget(remaining: int, iteration: int, n_iter: int) -> int:
     return int(remaining // (n_iter - iteration + 1))
 
 
-def n_configurations(budget: int, iteration: int, *, mu: int = 5, each_test: int = 1, n_elites: int = 0,
-                     n_old_instances: int = 0, new_instances: int = 0, max_configurations: int = 1024) -> int:
+def n_configurations(
+    budget: int,
+    iteration: int,
+    *,
+    mu: int = 5,
+    each_test: int = 1,
+    n_elites: int = 0,
+    n_old_instances: int = 0,
+    new_instances: int = 0,
+    max_configurations: int = 1024,
+) -> int:
     """N_j = min(1024, floor((B_j + elites * old) / max(mu + each_test * min(5, j), old + new)))."""
     saved = n_elites * n_old_instances
     per = max(mu + each_test * min(5, iteration), -(-(n_old_instances + new_instances) // each_test) * each_test)
@@ -453,8 +463,9 @@ def friedman_test(costs: np.ndarray, confidence: float = 0.95) -> TestResult:
         p = math.nan
         if np.any(d != 0):
             try:
-                p = float(stats.wilcoxon(y[:, 0], y[:, 1], zero_method="wilcox", correction=True,
-                                         method="approx").pvalue)
+                p = float(
+                    stats.wilcoxon(y[:, 0], y[:, 1], zero_method="wilcox", correction=True, method="approx").pvalue
+                )
             except ValueError:
                 p = math.nan
         ranks = np.array([1.0, 2.0]) if med < 0 else np.array([2.0, 1.0])
@@ -614,9 +625,16 @@ class IteratedRacing:
     initial : configurations to race in the first iteration (irace's ``configurationsFile``).
     """
 
-    def __init__(self, space: ParameterSpace | Sequence[Param], budget: int, seed: int,
-                 config: RacingConfig | None = None, *, state: RacingState | None = None,
-                 initial: Sequence[Mapping[str, Any]] = ()):
+    def __init__(
+        self,
+        space: ParameterSpace | Sequence[Param],
+        budget: int,
+        seed: int,
+        config: RacingConfig | None = None,
+        *,
+        state: RacingState | None = None,
+        initial: Sequence[Mapping[str, Any]] = (),
+    ):
         self.space = space
         self.budget = budget
         self.seed = seed
@@ -658,8 +676,10 @@ class IteratedRacing:
         min_surv = cfg.min_survival or n_iterations(d)
         b1 = iteration_budget(int(self.budget), 1, n_iter)
         mu = max(cfg.mu, cfg.first_test)
-        if n_configurations(b1, 1, mu=mu, each_test=cfg.each_test,
-                            max_configurations=cfg.max_configurations) <= min_surv:
+        if (
+            n_configurations(b1, 1, mu=mu, each_test=cfg.each_test, max_configurations=cfg.max_configurations)
+            <= min_surv
+        ):
             need = n_iter * (mu + cfg.each_test) * (min_surv + 1)
             raise DesignError(
                 f"The 'budget' of iterated racing is too small: {self.budget} evaluations over {n_iter} "
@@ -668,16 +688,27 @@ class IteratedRacing:
                 "set a smaller min_survival or n_iterations in RacingConfig."
             )
         rng = np.random.default_rng(np.random.SeedSequence([int(self.seed) & 0xFFFFFFFF, 0x5ACE]))
-        return RacingState(seed=int(self.seed), budget=int(self.budget), config=cfg, param_names=space.names, d=d,
-                           n_iterations=n_iter, min_survival=min_surv, rng_state=rng.bit_generator.state)
+        return RacingState(
+            seed=int(self.seed),
+            budget=int(self.budget),
+            config=cfg,
+            param_names=space.names,
+            d=d,
+            n_iterations=n_iter,
+            min_survival=min_surv,
+            rng_state=rng.bit_generator.state,
+        )
 
     def _check_state(self, st: RacingState) -> None:
         if not isinstance(st, RacingState):
             raise DesignError(f"state must be a RacingState, got {type(st).__name__}.")
         if st.param_names != self.space.names:
             raise DesignError("The saved racing state belongs to another parameter space; resume with the same space.")
-        for what, saved, now in (("budget", st.budget, self.budget), ("seed", st.seed, self.seed),
-                                 ("config", st.config, self.config)):
+        for what, saved, now in (
+            ("budget", st.budget, self.budget),
+            ("seed", st.seed, self.seed),
+            ("config", st.config, self.config),
+        ):
             if saved != now:
                 raise DesignError(
                     f"The saved racing state has {what} {saved!r}, this racer {now!r}. Resume with the same "
@@ -735,8 +766,13 @@ class IteratedRacing:
             if record is not None:
                 return record
 
-    def run(self, score_fn: ScoreFn, *, max_iterations: int | None = None,
-            callback: Callable[[dict[str, Any], RacingState], None] | None = None) -> RacingResult:
+    def run(
+        self,
+        score_fn: ScoreFn,
+        *,
+        max_iterations: int | None = None,
+        callback: Callable[[dict[str, Any], RacingState], None] | None = None,
+    ) -> RacingResult:
         """Iterate until the budget is spent (or ``max_iterations`` more); ``callback(record, state)`` after each."""
         done = 0
         while max_iterations is None or done < max_iterations:
@@ -755,9 +791,14 @@ class IteratedRacing:
             raise DesignError("No iteration has finished yet: there is no result.")
         best = st.elites[0]
         return RacingResult(
-            best=dict(st.configurations[best]), best_id=best, best_score=st.mean_score(best),
-            best_n_instances=len(st.results[best]), elites=self._elite_records(st.elites),
-            history=list(st.history), budget_used=st.budget_used, stop_reason=st.stop_reason,
+            best=dict(st.configurations[best]),
+            best_id=best,
+            best_score=st.mean_score(best),
+            best_n_instances=len(st.results[best]),
+            elites=self._elite_records(st.elites),
+            history=list(st.history),
+            budget_used=st.budget_used,
+            stop_reason=st.stop_reason,
         )
 
     def instance_seed(self, index: int) -> int:
@@ -789,8 +830,13 @@ class IteratedRacing:
         n_el = len(st.elites)
         mu = max(cfg.mu, cfg.first_test)
         n_conf = n_configurations(
-            budget_j, j, mu=mu, each_test=cfg.each_test, n_elites=0 if first else n_el,
-            n_old_instances=0 if first else st.n_instances, new_instances=0 if first else cfg.elitist_new_instances,
+            budget_j,
+            j,
+            mu=mu,
+            each_test=cfg.each_test,
+            n_elites=0 if first else n_el,
+            n_old_instances=0 if first else st.n_instances,
+            new_instances=0 if first else cfg.elitist_new_instances,
             max_configurations=cfg.max_configurations,
         )
         if n_conf <= st.min_survival:
@@ -871,13 +917,21 @@ class IteratedRacing:
 
     def _elite_records(self, ids: Sequence[int]) -> list[dict[str, Any]]:
         st = self._state
-        return [{"id": int(e), "mean_score": st.mean_score(e), "n_instances": len(st.results[e]),
-                 "config": dict(st.configurations[e])} for e in ids]
+        return [
+            {
+                "id": int(e),
+                "mean_score": st.mean_score(e),
+                "n_instances": len(st.results[e]),
+                "config": dict(st.configurations[e]),
+            }
+            for e in ids
+        ]
 
     # ---- the race (irace's race(), elitist) ---------------------------------------------------
 
-    def _race(self, configs: list[Config], ids: list[int], n_elites: int, max_exp: int, new_instances: int
-              ) -> Generator[EvaluationRequest, np.ndarray, _RaceOutcome]:
+    def _race(
+        self, configs: list[Config], ids: list[int], n_elites: int, max_exp: int, new_instances: int
+    ) -> Generator[EvaluationRequest, np.ndarray, _RaceOutcome]:
         st, cfg, rng = self._state, self.config, self._rng
         k = len(configs)
         first_test, each_test = cfg.first_test, cfg.each_test
@@ -986,13 +1040,21 @@ class IteratedRacing:
         alive_idx = np.flatnonzero(alive)
         ranks = overall_ranks(R[:, alive_idx])
         ranked = [int(alive_idx[i]) for i in np.argsort(ranks, kind="stable")]
-        return _RaceOutcome(ranked=ranked, n_alive=len(alive_idx), used=used, n_tasks=n_tasks, stop_reason=stop,
-                            executed=executed, last_instance=last_instance)
+        return _RaceOutcome(
+            ranked=ranked,
+            n_alive=len(alive_idx),
+            used=used,
+            n_tasks=n_tasks,
+            stop_reason=stop,
+            executed=executed,
+            last_instance=last_instance,
+        )
 
     # ---- sampling ------------------------------------------------------------------------------
 
-    def _fresh(self, draw: Callable[[], tuple[Config, int | None]], n: int, known: set
-               ) -> tuple[list[Config], list[int | None]]:
+    def _fresh(
+        self, draw: Callable[[], tuple[Config, int | None]], n: int, known: set
+    ) -> tuple[list[Config], list[int | None]]:
         """n configurations never generated before (each retried up to max_resamples, then dropped)."""
         out: list[Config] = []
         parents: list[int | None] = []
@@ -1014,12 +1076,14 @@ class IteratedRacing:
             if key not in known:
                 known.add(key)
                 initial.append(dict(c))
-        new, parents = self._fresh(lambda: (self.space.sample_uniform(rng, self.config.digits), None),
-                                   n - len(initial), known)
+        new, parents = self._fresh(
+            lambda: (self.space.sample_uniform(rng, self.config.digits), None), n - len(initial), known
+        )
         return initial + new, [None] * len(initial) + parents
 
-    def _sample_model(self, model: dict[int, dict[str, np.ndarray]], n: int, known: set,
-                      rng: np.random.Generator) -> tuple[list[Config], list[int | None]]:
+    def _sample_model(
+        self, model: dict[int, dict[str, np.ndarray]], n: int, known: set, rng: np.random.Generator
+    ) -> tuple[list[Config], list[int | None]]:
         st = self._state
         elites = st.elites
         ne = len(elites)
@@ -1073,8 +1137,9 @@ class IteratedRacing:
             model[e] = m
         return model
 
-    def _update_model(self, old: dict[int, dict[str, np.ndarray]], j: int, n_iter: int, n_new: int
-                      ) -> dict[int, dict[str, np.ndarray]]:
+    def _update_model(
+        self, old: dict[int, dict[str, np.ndarray]], j: int, n_iter: int, n_new: int
+    ) -> dict[int, dict[str, np.ndarray]]:
         st = self._state
         d = st.d
         shift = (j - 1) / n_iter
@@ -1119,7 +1184,7 @@ class IteratedRacing:
         similar: set[int] = set()
         for members in groups.values():
             for a_i, a in enumerate(members):
-                for b in members[a_i + 1:]:
+                for b in members[a_i + 1 :]:
                     if all(_close(confs[a][p.name], confs[b][p.name], p.span, thr) for p in num):
                         similar.update((owners[a], owners[b]))
         return similar

@@ -38,7 +38,17 @@ demos = irl.load_demonstrations(irl.shipped_demonstrations("homing"), mission)
 phi = CloseTo(point=tuple(demos.reshape(-1, 2).mean(0)))
 
 with Evaluator(mission) as ev, tempfile.TemporaryDirectory() as out:
-    result = irl.learn(mission, demos, phi, chocolate.design, ev, budget=432, iterations=2, seed=1, out_dir=out,
-                       config=irl.ApprenticeshipConfig(mu_runs=4))
+    result = irl.learn(
+        mission,
+        demos,
+        phi,
+        chocolate.design,
+        ev,
+        budget=432,
+        iterations=2,
+        seed=1,
+        out_dir=out,
+        config=irl.ApprenticeshipConfig(mu_runs=4),
+    )
     print("mu_E", np.round(result.mu_e, 3), "| mu per iteration", np.round(result.mus, 3).tolist())
     print("chosen controller:", result.controller)

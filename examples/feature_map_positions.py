@@ -29,6 +29,7 @@ for label, f in zip(["in the shelter", "spread out"], features, strict=True):
     blocks = f.reshape(-1, mission.swarm_size)  # one row per landmark, the peer block last
     print(f"{label:>15}: mean per block", np.array2string(blocks.mean(1), precision=3))
 
+
 # Compose maps: the landmark map next to a map of your own.
 class MeanHeight:
     names = ["mean_y"]

@@ -1,7 +1,7 @@
 """Render a run to a video: MP4 or GIF, by the output path's suffix.
 
-    python examples/render_video.py                       # ./out/aac.mp4, 30 s of AAC
-    python examples/render_video.py /tmp/sac.gif --mission sac --duration 20
+python examples/render_video.py                       # ./out/aac.mp4, 30 s of AAC
+python examples/render_video.py /tmp/sac.gif --mission sac --duration 20
 """
 
 from __future__ import annotations

@@ -441,8 +441,14 @@ def learn(
         # Only an interrupted iteration's inner design is resumed; a fresh one starts clean.
         inner_resume = bool(resume and inner_dir is not None and inner_dir.exists())
         design = designer(
-            mission, objective, config.budget, design_seed, evaluator,
-            out_dir=inner_dir, resume=inner_resume, progress=progress,
+            mission,
+            objective,
+            config.budget,
+            design_seed,
+            evaluator,
+            out_dir=inner_dir,
+            resume=inner_resume,
+            progress=progress,
         )
         weights[i], margins[i] = w, t
         finish(i, design.controller, w, float(t), design)

@@ -122,7 +122,7 @@ def load_demonstrations(path: str | Path, mission: Mission | str | Path) -> np.n
                 f"{path}: unknown key {key!r}.{did_you_mean(key, _TOP_KEYS)} Allowed keys: {', '.join(_TOP_KEYS)}."
             )
     if "mission" not in data:
-        raise DemonstrationError(f'{path}: the key \'mission\' is missing; add mission = "{mission.name}" at the top.')
+        raise DemonstrationError(f"{path}: the key 'mission' is missing; add mission = \"{mission.name}\" at the top.")
     if data["mission"] != mission.name:
         raise DemonstrationError(
             f"{path}: the file holds demonstrations for mission {data['mission']!r}, not for {mission.name!r}. "

@@ -205,10 +205,7 @@ def landmark_features(mission: Mission, n_robots: int | None = None) -> Landmark
         [np.asarray(p.size) / 2 if isinstance(p, Rectangle) else (0.0, 0.0) for p in patches], dtype=float
     ).reshape(-1, 2)
     rot = np.array(
-        [
-            (math.cos(p.angle), math.sin(p.angle)) if isinstance(p, Rectangle) else (1.0, 0.0)
-            for p in patches
-        ],
+        [(math.cos(p.angle), math.sin(p.angle)) if isinstance(p, Rectangle) else (1.0, 0.0) for p in patches],
         dtype=float,
     ).reshape(-1, 2)
     corners = np.array([o.corners() for o in mission.obstacles], dtype=float).reshape(-1, 4, 2)

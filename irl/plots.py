@@ -110,9 +110,7 @@ def draw_mission(ax, mission: Mission) -> None:
 def _draw_robots(ax, configurations: np.ndarray) -> None:
     for c, conf in enumerate(configurations):
         circles = [CirclePatch(tuple(xy), ROBOT_RADIUS) for xy in conf]
-        ax.add_collection(
-            PatchCollection(circles, fc=f"C{c % 10}", ec="k", lw=0.4, alpha=0.85, zorder=3)
-        )
+        ax.add_collection(PatchCollection(circles, fc=f"C{c % 10}", ec="k", lw=0.4, alpha=0.85, zorder=3))
 
 
 def plot_positions(
@@ -144,9 +142,22 @@ def plot_result(result, mission: Mission, demos: np.ndarray, out_dir: str | Path
     paths = []
     w = result.w if result.w is not None else result.last_w
     if w is not None:
-        paths.append(plot_weights(w, result.feature_names, out_dir / "weights.png",
-                                  title=f"{mission.name}: weights of iteration {result.chosen}"))
+        paths.append(
+            plot_weights(
+                w,
+                result.feature_names,
+                out_dir / "weights.png",
+                title=f"{mission.name}: weights of iteration {result.chosen}",
+            )
+        )
     paths.append(plot_convergence(result.margins, result.distances, out_dir / "convergence.png"))
-    paths.append(plot_positions(mission, demos, result.final_positions[result.chosen], out_dir / "positions.png",
-                                title=f"iteration {result.chosen}"))
+    paths.append(
+        plot_positions(
+            mission,
+            demos,
+            result.final_positions[result.chosen],
+            out_dir / "positions.png",
+            title=f"iteration {result.chosen}",
+        )
+    )
     return paths

@@ -61,7 +61,8 @@ def _unit(w: np.ndarray) -> np.ndarray:
     return w / n if n > _ZERO else np.zeros_like(w)
 
 
-def svm(mu_e: np.ndarray, mus: np.ndarray, *, C: float = 1e4, tol: float = 1e-8, max_iter: int = 1_000_000
+def svm(
+    mu_e: np.ndarray, mus: np.ndarray, *, C: float = 1e4, tol: float = 1e-8, max_iter: int = 1_000_000
 ) -> tuple[np.ndarray, float]:
     """Linear SVM separating mu_E (+1) from every mu_j (-1); w = coef / ||coef||, t = min_j w.(mu_E - mu_j).
 

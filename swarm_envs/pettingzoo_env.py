@@ -228,8 +228,7 @@ class SwarmParallelEnv(ParallelEnv):
         unknown = [a for a in actions if a not in self._index]
         if unknown:
             raise ActionError(
-                f"actions name unknown agent {unknown[0]!r}; the live agents are "
-                f"{self.agents[0]} .. {self.agents[-1]}."
+                f"actions name unknown agent {unknown[0]!r}; the live agents are {self.agents[0]} .. {self.agents[-1]}."
             )
         missing = [a for a in self.agents if a not in actions]
         if missing:

@@ -86,9 +86,11 @@ def test_every_sampled_config_is_a_valid_pfsm_and_round_trips():
 
 
 def test_relative_targets_become_absolute():
-    text = ("--nstates 3 --s0 1 --n0 2 --n0x0 0 --c0x0 5 --p0x0 0.5 --n0x1 1 --c0x1 5 --p0x1 0.5 "
-            "--s1 2 --n1 2 --n1x0 0 --c1x0 3 --p1x0 4 --w1x0 2.5 --n1x1 1 --c1x1 0 --p1x1 0.25 "
-            "--s2 0 --rwm2 7 --n2 1 --n2x0 1 --c2x0 2 --p2x0 1")
+    text = (
+        "--nstates 3 --s0 1 --n0 2 --n0x0 0 --c0x0 5 --p0x0 0.5 --n0x1 1 --c0x1 5 --p0x1 0.5 "
+        "--s1 2 --n1 2 --n1x0 0 --c1x0 3 --p1x0 4 --w1x0 2.5 --n1x1 1 --c1x1 0 --p1x1 0.25 "
+        "--s2 0 --rwm2 7 --n2 1 --n2x0 1 --c2x0 2 --p2x0 1"
+    )
     c = pfsm_to_config(parse_pfsm(text))
     assert (c["N1x0"], c["N1x1"], c["N2x0"]) == (0, 1, 1)
     assert (c["B1x0"], c["W1x0"], c["P1x0"]) == (4, 2.5, None)
@@ -144,7 +146,12 @@ def test_design_writes_the_store(tmp_path):
     assert parse_pfsm((out / "controller.txt").read_text()) == result.controller
     meta = json.loads((out / "meta.json").read_text())
     assert {k: meta[k] for k in ("designer", "mission", "objective", "budget", "seed")} == {
-        "designer": "chocolate", "mission": "homing", "objective": "fake-F", "budget": 600, "seed": 2}
+        "designer": "chocolate",
+        "mission": "homing",
+        "objective": "fake-F",
+        "budget": 600,
+        "seed": 2,
+    }
     scores = json.loads((out / "scores.json").read_text())
     assert scores["score"] == pytest.approx(result.score)
     store = DesignStore(out)
@@ -157,13 +164,21 @@ def test_resume_after_an_interruption_matches_the_uninterrupted_design(tmp_path)
     ev = FakeEvaluator()
     full = design("homing", Objective(), 1000, 5, ev, out_dir=tmp_path / "a", progress=False)
     with pytest.raises(KeyboardInterrupt):  # Ctrl-C in the middle of the design
-        design("homing", Objective(), 1000, 5, FakeEvaluator(fail_at_call=len(ev.calls) // 2),
-               out_dir=tmp_path / "b", progress=False)
+        design(
+            "homing",
+            Objective(),
+            1000,
+            5,
+            FakeEvaluator(fail_at_call=len(ev.calls) // 2),
+            out_dir=tmp_path / "b",
+            progress=False,
+        )
     partial = DesignStore(tmp_path / "b")
     n_done = len(partial.history())
     assert 0 < n_done < len(full.history)
-    resumed = design("homing", Objective(), 1000, 5, FakeEvaluator(), out_dir=tmp_path / "b", resume=True,
-                     progress=False)
+    resumed = design(
+        "homing", Objective(), 1000, 5, FakeEvaluator(), out_dir=tmp_path / "b", resume=True, progress=False
+    )
     assert resumed.controller == full.controller
     assert resumed.score == full.score
     assert resumed.history == full.history

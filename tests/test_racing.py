@@ -33,12 +33,14 @@ from swarm_envs.errors import DesignError
 
 
 def space() -> ParameterSpace:
-    return ParameterSpace([
-        categorical("algo", ("a", "b", "c")),
-        integer("n", 1, 10),
-        real("x", 0, 1, when=When("algo", "==", "b")),
-        real("y", 0, 1, when=When("algo", "==", "c")),
-    ])
+    return ParameterSpace(
+        [
+            categorical("algo", ("a", "b", "c")),
+            integer("n", 1, 10),
+            real("x", 0, 1, when=When("algo", "==", "b")),
+            real("y", 0, 1, when=When("algo", "==", "c")),
+        ]
+    )
 
 
 OPTIMUM = {"algo": "b", "n": 7, "x": 0.7, "y": None}
@@ -136,8 +138,13 @@ def test_iterations_and_budget_split_follow_the_formulas():
         if prev is None:
             expected = n_configurations(rec["budget_iteration"], j)
         else:
-            expected = n_configurations(rec["budget_iteration"], j, n_elites=len(prev["elites"]),
-                                        n_old_instances=prev["n_instances"], new_instances=1)
+            expected = n_configurations(
+                rec["budget_iteration"],
+                j,
+                n_elites=len(prev["elites"]),
+                n_old_instances=prev["n_instances"],
+                new_instances=1,
+            )
         assert rec["n_planned"] == expected
         assert rec["n_configurations"] <= expected
         assert rec["evaluations"] <= rec["budget_iteration"]
@@ -343,8 +350,12 @@ def test_soft_restart_happens_when_the_model_collapses():
 # The config: one declarative table of constraints, each checked
 # --------------------------------------------------------------------------------------------
 
-_BAD = {"int": [-1, 1.5, "3", True], "open01": [0.0, 1.0, 1.5, "x"], "bool": [1, None],
-        "float_or_none": [-0.1, "x", math.nan]}
+_BAD = {
+    "int": [-1, 1.5, "3", True],
+    "open01": [0.0, 1.0, 1.5, "x"],
+    "bool": [1, None],
+    "float_or_none": [-0.1, "x", math.nan],
+}
 
 
 @pytest.mark.parametrize("name", sorted(_CONFIG_CONSTRAINTS))

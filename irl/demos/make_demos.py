@@ -104,9 +104,7 @@ def sac(mission: Mission, rng: np.random.Generator) -> np.ndarray:
     pts = hex_lattice(s, 1.0, rng, rotate=False)
     pts[:, 1] += (cy - h / 2 + clear) - pts[np.argmin(np.abs(pts[:, 1] - (cy - h / 2 + clear))), 1]
     inside = (
-        (np.abs(pts[:, 0] - cx) <= w / 2 - clear)
-        & (pts[:, 1] >= cy - h / 2 + clear - 1e-9)
-        & (pts[:, 1] <= cy + h / 2)
+        (np.abs(pts[:, 0] - cx) <= w / 2 - clear) & (pts[:, 1] >= cy - h / 2 + clear - 1e-9) & (pts[:, 1] <= cy + h / 2)
     )
     entrance = np.array([cx + rng.uniform(-0.05, 0.05), cy + h / 2])
     north = pts[:, 1] > cy + h / 2  # outside the shelter, on the open side
