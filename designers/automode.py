@@ -55,7 +55,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numba import njit
 
-from designers.base import Actions, Observations, register_family
+from designers.base import Actions, Observations, check_json_keys, register_family
 from swarm_envs.errors import ControllerError, did_you_mean
 from swarm_envs.observation import (
     ATTRACTION,
@@ -316,23 +316,13 @@ def _name_or_id(value: Any, names: tuple[str, ...], what: str) -> int:
     return _as_int(value, what, 0, len(names) - 1)
 
 
-def _check_keys(d: Any, allowed: list[str], where: str) -> None:
-    if not isinstance(d, dict):
-        raise ControllerError(f"{where}: must be an object, got {d!r}.")
-    for key in d:
-        if key not in allowed:
-            raise ControllerError(
-                f"{where}: unknown key {key!r}; allowed here: {allowed}." + did_you_mean(str(key), allowed)
-            )
-
-
 def _state_from_json(d: Any, where: str) -> State:
-    _check_keys(d, ["behaviour", "tau", "alpha", "transitions"], where)
+    check_json_keys(d, ["behaviour", "tau", "alpha", "transitions"], where)
     if "behaviour" not in d:
         raise ControllerError(f"{where}: needs 'behaviour', one of {list(BEHAVIOURS)}.")
     b = _name_or_id(d["behaviour"], BEHAVIOURS, f"{where}.behaviour")
     rng = _BEHAVIOUR_PARAM.get(b)
-    _check_keys(d, ["behaviour", "transitions"] + ([rng.name] if rng else []), where)
+    check_json_keys(d, ["behaviour", "transitions"] + ([rng.name] if rng else []), where)
     transitions = d.get("transitions", [])
     if not isinstance(transitions, list):
         raise ControllerError(f"{where}.transitions: must be a list, got {transitions!r}.")
@@ -344,13 +334,13 @@ def _state_from_json(d: Any, where: str) -> State:
 
 
 def _transition_from_json(d: Any, where: str) -> Transition:
-    _check_keys(d, ["target", "condition", "beta", "xi", "eta"], where)
+    check_json_keys(d, ["target", "condition", "beta", "xi", "eta"], where)
     for key in ("target", "condition"):
         if key not in d:
             raise ControllerError(f"{where}: needs {key!r}.")
     c = _name_or_id(d["condition"], CONDITIONS, f"{where}.condition")
     rng = _condition_param(c)
-    _check_keys(d, ["target", "condition", rng.name] + (["eta"] if c in _NEEDS_ETA else []), where)
+    check_json_keys(d, ["target", "condition", rng.name] + (["eta"] if c in _NEEDS_ETA else []), where)
     if rng.name not in d:
         raise ControllerError(f"{where}: {_condition_label(c)} needs {rng.name!r} ({rng.describe()}).")
     return Transition(d["target"], c, d[rng.name], d.get("eta"))

@@ -26,7 +26,7 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 import numpy as np
 
 from swarm_envs.engine import RunOutcome
-from swarm_envs.errors import ControllerError
+from swarm_envs.errors import ControllerError, did_you_mean
 
 __all__ = ["RunOutcome"]  # re-exported: the outcome of runs is the engine's
 
@@ -88,6 +88,17 @@ def controller_from_json(data: dict[str, Any], source: str = "<json>") -> Contro
         raise ControllerError(f"{source}: 'family' must be one of {sorted(_FAMILIES)}, got {family!r}.")
     body = {k: v for k, v in data.items() if k != "family"}
     return _FAMILIES[family][0](body)
+
+
+def check_json_keys(data: Any, allowed: Sequence[str], where: str) -> None:
+    """Every controller family's JSON check: an object whose keys are all in ``allowed``."""
+    if not isinstance(data, dict):
+        raise ControllerError(f"{where}: must be a JSON object, got {type(data).__name__}.")
+    for key in data:
+        if key not in allowed:
+            raise ControllerError(
+                f"{where}: unknown key {key!r}; allowed here: {list(allowed)}." + did_you_mean(str(key), list(allowed))
+            )
 
 
 def save_controller(spec: ControllerSpec, path: str | Path) -> None:

@@ -31,7 +31,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from designers.base import Actions, Observations, register_family
+from designers.base import Actions, Observations, check_json_keys, register_family
 from swarm_envs.errors import ControllerError
 from swarm_envs.observation import ATTRACTION, GROUND, LIGHT, NEIGHBOURS, OBS_SIZE, PROXIMITY
 
@@ -82,13 +82,7 @@ class Network:
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> Network:
         """Inverse of ``to_json``; raises ControllerError naming the field and the rule broken."""
-        if not isinstance(data, dict):
-            raise ControllerError(f"A network controller must be a JSON object, got {type(data).__name__}.")
-        unknown = sorted(set(data) - {"weights"})
-        if unknown:
-            raise ControllerError(
-                f"Unknown key(s) {unknown} in a network controller; the only key (besides 'family') is 'weights'."
-            )
+        check_json_keys(data, ["weights"], "a network controller")
         if "weights" not in data:
             raise ControllerError(
                 f"A network controller needs 'weights': a list of {N_WEIGHTS} numbers in "

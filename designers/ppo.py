@@ -68,6 +68,7 @@ from designers.base import (
     Objective,
     Observations,
     RunOutcome,
+    check_json_keys,
     register_family,
 )
 from designers.store import open_design
@@ -427,13 +428,7 @@ class PPOPolicySpec:
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> PPOPolicySpec:
         """Inverse of ``to_json``; ControllerError naming the key, or the model file that is missing."""
-        if not isinstance(data, dict):
-            raise ControllerError(f"A ppo controller must be a JSON object, got {type(data).__name__}.")
-        unknown = sorted(set(data) - {"model_path"})
-        if unknown:
-            raise ControllerError(
-                f"Unknown key(s) {unknown} in a ppo controller; the only key (besides 'family') is 'model_path'."
-            )
+        check_json_keys(data, ["model_path"], "a ppo controller")
         path = data.get("model_path")
         if not isinstance(path, str) or not path:
             raise ControllerError(

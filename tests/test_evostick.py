@@ -195,7 +195,7 @@ def test_from_array_clips_and_accepts_matrix() -> None:
         ({"weights": [True] + [0.0] * 49}, r"'weights'\[0\] .* must be a number"),
         ({"weights": "0 0 0"}, "must be a list"),
         ({}, "needs 'weights'"),
-        ({"weights": [0.0] * 50, "wieghts": 1}, "Unknown key"),
+        ({"weights": [0.0] * 50, "wieghts": 1}, "unknown key .wieghts."),
     ],
 )
 def test_from_json_rejects_bad_weights(body: dict[str, Any], match: str) -> None:

@@ -348,7 +348,7 @@ def test_spec_json_round_trip_and_errors(saved_model: Path, tmp_path: Path) -> N
     missing = tmp_path / "nowhere" / "model.zip"
     with pytest.raises(ControllerError, match=str(missing)):
         PPOPolicySpec.from_json({"model_path": str(missing)})
-    with pytest.raises(ControllerError, match="Unknown key"):
+    with pytest.raises(ControllerError, match="unknown key"):
         PPOPolicySpec.from_json({"model_path": str(saved_model), "extra": 1})
     with pytest.raises(ControllerError, match="model_path"):
         PPOPolicySpec.from_json({"model_path": 3})
