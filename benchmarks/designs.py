@@ -53,9 +53,9 @@ def main() -> None:
                 if seconds is not None:
                     print(f"{mname}: {d} designed in {seconds:.0f} s", flush=True)
                 if d == "ppo":
-                    from designers.ppo import PPOPolicySpec
+                    from designers.ppo import UNTRAINED_MODEL, PPOPolicySpec
 
-                    untrained = Path(spec.model_path).parent / "checkpoints" / "untrained.zip"
+                    untrained = Path(spec.model_path).parent / UNTRAINED_MODEL
                     controllers["ppo (untrained)"] = PPOPolicySpec(str(untrained))
             controllers.update(baselines)
             seeds = list(range(FRESH, FRESH + args.seeds))

@@ -442,6 +442,8 @@ class PPOPolicySpec:
         return cls(path)
 
 
+UNTRAINED_MODEL = "untrained.zip"  # in the design directory, beside model.zip
+
 _MODELS: dict[str, tuple[tuple[int, int], PPO]] = {}
 
 
@@ -787,8 +789,8 @@ def design(
                 verbose=0,
             )
             # The untrained policy, kept so that what training gained can be measured against it.
-            (store.path / "checkpoints").mkdir(parents=True, exist_ok=True)
-            model.save(store.path / "checkpoints" / "untrained.zip")
+            store.path.mkdir(parents=True, exist_ok=True)
+            model.save(store.path / UNTRAINED_MODEL)
         else:
             ck = store.path / "checkpoints"
             if norm_file is not None:

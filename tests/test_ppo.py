@@ -406,7 +406,15 @@ def test_design_writes_the_directory_and_resume_continues(tmp_path: Path) -> Non
     first = tiny_design(out, 2)
     store = DesignStore(out)
     assert [r["runs"] for r in store.history()] == [2.0]
-    for name in ("meta.json", "state.pkl", "history.jsonl", "controller.json", "scores.json", "model.zip"):
+    for name in (
+        "meta.json",
+        "state.pkl",
+        "history.jsonl",
+        "controller.json",
+        "scores.json",
+        "model.zip",
+        "untrained.zip",
+    ):
         assert (out / name).is_file(), name
     assert (out / "vecnormalize.pkl").is_file()
     spec = load_controller(out)
