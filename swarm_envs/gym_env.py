@@ -144,7 +144,7 @@ class SwarmEnv(gym.Env):
         self.engine = Engine(self.mission, n_arenas=1)
         self.observation_space, self.action_space = swarm_spaces(self.engine.n_robots)
         self._reward = MissionReward()
-        self._viewer: HumanViewer | None = None
+        self._viewer = HumanViewer(f"swarm_envs {self.mission.name}")  # opens a window on first show
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
@@ -179,15 +179,11 @@ class SwarmEnv(gym.Env):
         frame = render_frame(self.engine)
         if self.render_mode == "rgb_array":
             return frame
-        if self._viewer is None:
-            self._viewer = HumanViewer(f"swarm_envs {self.mission.name}", RENDER_FPS)
         self._viewer.show(frame)
         return None
 
     def close(self) -> None:
-        if self._viewer is not None:
-            self._viewer.close()
-            self._viewer = None
+        self._viewer.close()
 
 
 class SwarmVectorEnv(VectorEnv):
@@ -216,7 +212,7 @@ class SwarmVectorEnv(VectorEnv):
         self._reward = MissionReward()
         self._seeds = ArenaSeeds(self.num_envs)
         self._autoreset = False  # the previous step ended the runs: this step starts new ones
-        self._viewer: HumanViewer | None = None
+        self._viewer = HumanViewer(f"swarm_envs {self.mission.name} (arena 0)")
 
     def reset(self, *, seed: Seed = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         if seed is not None or self._seeds.rngs is None:
@@ -248,15 +244,11 @@ class SwarmVectorEnv(VectorEnv):
             return None
         if self.render_mode == "rgb_array":
             return tuple(render_frame(self.engine, b) for b in range(self.num_envs))
-        if self._viewer is None:
-            self._viewer = HumanViewer(f"swarm_envs {self.mission.name} (arena 0)", RENDER_FPS)
         self._viewer.show(render_frame(self.engine, 0))
         return None
 
     def close_extras(self, **kwargs: Any) -> None:
-        if self._viewer is not None:
-            self._viewer.close()
-            self._viewer = None
+        self._viewer.close()
 
     def _new_runs(self) -> np.ndarray:
         obs = self.engine.reset(self._seeds.next()).copy()

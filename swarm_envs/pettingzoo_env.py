@@ -132,7 +132,7 @@ class SwarmParallelEnv(ParallelEnv):
         self._action_spaces = {a: robot_action_space() for a in self.possible_agents}
         self._reward = MissionReward()
         self._np_random: np.random.Generator | None = None
-        self._viewer: HumanViewer | None = None
+        self._viewer = HumanViewer(self.metadata["name"])  # opens a window on first show
 
     # --- spaces --------------------------------------------------------------------------------
     def observation_space(self, agent: AgentID) -> spaces.Box:
@@ -201,15 +201,11 @@ class SwarmParallelEnv(ParallelEnv):
         frame = render_frame(self.engine)
         if self.render_mode == "rgb_array":
             return frame
-        if self._viewer is None:
-            self._viewer = HumanViewer(self.metadata["name"], RENDER_FPS)
         self._viewer.show(frame)
         return None
 
     def close(self) -> None:
-        if self._viewer is not None:
-            self._viewer.close()
-            self._viewer = None
+        self._viewer.close()
 
     # --- helpers -------------------------------------------------------------------------------
     def _per_agent(self, obs: np.ndarray) -> dict[AgentID, np.ndarray]:

@@ -149,6 +149,6 @@ def test_human_mode_headless():
         env.reset(seed=0)
         while env.agents:
             env.step({a: np.ones(2) for a in env.agents})
-    assert env._viewer is not None
+    assert env._viewer._fig is not None  # the window opened on the first frame
     env.close()
-    assert env._viewer is None
+    assert env._viewer._fig is None
