@@ -31,12 +31,10 @@ ROWS = [(m, b) for m in ("homing", "aac", "cfa") for b in (8, 32)]
 
 def measure(mission_name: str, n_arenas: int, rollouts: int, engine_steps: int) -> dict:
     import torch
-    from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.vec_env import VecNormalize
 
     from designers.base import MissionObjective
-    from designers.ppo import PPOConfig, SwarmSB3VecEnv, objective_reward
+    from designers.ppo import PPOConfig, SwarmSB3VecEnv, new_model, objective_reward
     from swarm_envs.engine import Engine
     from swarm_envs.mission import load_mission
     from swarm_envs.vector import SwarmVecEnv
@@ -83,19 +81,7 @@ def measure(mission_name: str, n_arenas: int, rollouts: int, engine_steps: int) 
         def _on_step(self) -> bool:
             return True
 
-    venv = VecNormalize(env, norm_obs=False, norm_reward=True, gamma=cfg.gamma)
-    model = PPO(
-        "MlpPolicy",
-        venv,
-        n_steps=cfg.n_steps,
-        batch_size=cfg.batch_size,
-        n_epochs=cfg.n_epochs,
-        learning_rate=cfg.learning_rate,
-        gamma=cfg.gamma,
-        policy_kwargs={"net_arch": list(cfg.net_arch), "activation_fn": torch.nn.Tanh},
-        seed=0,
-        device="cpu",
-    )
+    model = new_model(env, cfg, seed=0)  # the design's own PPO
     model.learn(cfg.rollout_size(N))  # warm-up: one rollout and update
     timer = Timer()
     t0 = time.perf_counter()

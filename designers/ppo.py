@@ -765,29 +765,8 @@ def design(
             SwarmVecEnv(mission, config.n_arenas, reward_fn=reward_fn), divide_by_n=config.divide_by_n
         )
         if state is None:
-            venv = _wrap(adapter, config)
-            model = PPO(
-                "MlpPolicy",
-                venv,
-                learning_rate=config.learning_rate,
-                n_steps=config.n_steps,
-                batch_size=config.batch_size,
-                n_epochs=config.n_epochs,
-                gamma=config.gamma,
-                gae_lambda=config.gae_lambda,
-                clip_range=config.clip_range,
-                ent_coef=config.ent_coef,
-                vf_coef=config.vf_coef,
-                max_grad_norm=config.max_grad_norm,
-                policy_kwargs={
-                    "net_arch": list(config.net_arch),
-                    "activation_fn": torch.nn.Tanh,
-                    "log_std_init": config.log_std_init,
-                },
-                seed=_seed_int(seed, _TORCH_SEED, 0),
-                device=config.device,
-                verbose=0,
-            )
+            model = new_model(adapter, config, _seed_int(seed, _TORCH_SEED, 0))
+            venv = model.get_env()
             # The untrained policy, kept so that what training gained can be measured against it.
             store.path.mkdir(parents=True, exist_ok=True)
             model.save(store.path / UNTRAINED_MODEL)
@@ -853,6 +832,32 @@ def design(
     finally:
         torch.set_num_threads(old_threads)
     return DesignResult(controller=spec, score=score, history=list(history))
+
+
+def new_model(adapter: SwarmSB3VecEnv, config: PPOConfig, seed: int) -> PPO:
+    """An untrained PPO of ``config`` on ``adapter`` (wrapped in VecNormalize when the config asks)."""
+    return PPO(
+        "MlpPolicy",
+        _wrap(adapter, config),
+        learning_rate=config.learning_rate,
+        n_steps=config.n_steps,
+        batch_size=config.batch_size,
+        n_epochs=config.n_epochs,
+        gamma=config.gamma,
+        gae_lambda=config.gae_lambda,
+        clip_range=config.clip_range,
+        ent_coef=config.ent_coef,
+        vf_coef=config.vf_coef,
+        max_grad_norm=config.max_grad_norm,
+        policy_kwargs={
+            "net_arch": list(config.net_arch),
+            "activation_fn": torch.nn.Tanh,
+            "log_std_init": config.log_std_init,
+        },
+        seed=seed,
+        device=config.device,
+        verbose=0,
+    )
 
 
 def _wrap(adapter: SwarmSB3VecEnv, config: PPOConfig) -> VecEnv:

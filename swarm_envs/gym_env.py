@@ -98,7 +98,7 @@ from gymnasium.vector.utils import batch_space
 
 from swarm_envs.engine import Engine
 from swarm_envs.errors import EpisodeOverError
-from swarm_envs.render import RENDER_FPS, HumanViewer, render_frame
+from swarm_envs.render import RENDER_FPS, HumanViewer, face_render, render_frame
 from swarm_envs.vector import (
     ArenaSeeds,
     MissionLike,
@@ -170,17 +170,8 @@ class SwarmEnv(gym.Env):
         return obs, reward, False, self.engine.done, {"F": float(self._reward.F[0])}
 
     def render(self) -> np.ndarray | None:
-        if self.render_mode is None:
-            logger.warn(
-                "You are calling render() without a render_mode; pass render_mode='rgb_array' or 'human', "
-                'e.g. gymnasium.make("swarm_envs/AAC-v0", render_mode="rgb_array").'
-            )
-            return None
-        frame = render_frame(self.engine)
-        if self.render_mode == "rgb_array":
-            return frame
-        self._viewer.show(frame)
-        return None
+        how_to = 'to gymnasium.make, e.g. gymnasium.make("swarm_envs/AAC-v0", render_mode="rgb_array")'
+        return face_render(self.render_mode, self.engine, self._viewer, how_to)
 
     def close(self) -> None:
         self._viewer.close()

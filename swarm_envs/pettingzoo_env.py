@@ -80,13 +80,13 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from gymnasium import logger, spaces
+from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from swarm_envs.engine import Engine
 from swarm_envs.errors import ActionError, EpisodeOverError
-from swarm_envs.render import RENDER_FPS, HumanViewer, render_frame
+from swarm_envs.render import RENDER_FPS, HumanViewer, face_render
 from swarm_envs.vector import (
     MissionLike,
     MissionReward,
@@ -192,17 +192,7 @@ class SwarmParallelEnv(ParallelEnv):
 
     def render(self) -> np.ndarray | None:
         """The arena as a (480, 480, 3) uint8 frame ("rgb_array"), or drawn in a window ("human")."""
-        if self.render_mode is None:
-            logger.warn(
-                "You are calling render() without a render_mode; pass render_mode='rgb_array' or 'human' "
-                "to swarm_envs.parallel_env(...)."
-            )
-            return None
-        frame = render_frame(self.engine)
-        if self.render_mode == "rgb_array":
-            return frame
-        self._viewer.show(frame)
-        return None
+        return face_render(self.render_mode, self.engine, self._viewer, "to swarm_envs.parallel_env(...)")
 
     def close(self) -> None:
         self._viewer.close()

@@ -207,6 +207,25 @@ def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float = REN
 # ------------------------------------------------------------------------------------------------
 
 
+def face_render(render_mode: str | None, engine: Engine, viewer: HumanViewer, how_to: str) -> np.ndarray | None:
+    """What a single-arena face's ``render()`` does: the frame for "rgb_array", a window for "human".
+
+    ``how_to`` completes the warning given when no render mode was chosen (how to make the env).
+    """
+    if render_mode is None:
+        from gymnasium import logger
+
+        logger.warn(
+            f"You are calling render() without a render_mode; pass render_mode='rgb_array' or 'human' {how_to}."
+        )
+        return None
+    frame = render_frame(engine)
+    if render_mode == "rgb_array":
+        return frame
+    viewer.show(frame)
+    return None
+
+
 class HumanViewer:
     """A matplotlib window that shows frames as they come (``render_mode="human"``).
 
