@@ -25,6 +25,17 @@ from swarm_envs.errors import DesignError, SwarmError
 DESIGNERS = ("chocolate", "evostick", "ppo")
 
 
+def positive_int(text: str) -> int:
+    """argparse type: an int >= 1, so bad counts fail at the command line with a clear message."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
 def parse_seeds(text: str) -> list[int]:
     """``"1-10"``, ``"3"`` or ``"1,4,9"`` -> a list of seeds."""
     seeds: list[int] = []
@@ -215,7 +226,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", required=True, help=controller_help)
     p.add_argument("--seeds", default="1-10", help="e.g. 1-10, 7 or 1,4,9 (default 1-10)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    p.add_argument("--workers", type=positive_int, default=1, help="processes (default 1)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("render", help="picture (PNG) or video (GIF/MP4) of one run")
@@ -223,20 +234,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", required=True, help=controller_help)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--out", required=True, help="FILE.png (final state), FILE.gif or FILE.mp4 (whole run)")
-    p.add_argument("--size", type=int, default=480, help="frame width and height in pixels")
-    p.add_argument("--every", type=int, default=5, help="video: keep one control step in EVERY (default 5)")
+    p.add_argument("--size", type=positive_int, default=480, help="frame width and height in pixels")
+    p.add_argument("--every", type=positive_int, default=5, help="video: keep one control step in EVERY (default 5)")
     p.add_argument("--speed", type=float, default=4.0, help="video: times real time (default 4)")
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("design", help="design a controller with the mission's F, or from demonstrations")
     p.add_argument("mission")
     p.add_argument("--designer", choices=DESIGNERS, default="chocolate")
-    p.add_argument("--budget", type=int, default=10000, help="simulation runs per design (default 10000)")
+    p.add_argument("--budget", type=positive_int, default=10000, help="simulation runs per design (default 10000)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--out", required=True, help="directory for the controller, scores and history")
     p.add_argument("--resume", action="store_true", help="continue the design saved in --out")
-    p.add_argument("--workers", type=int, default=None, help="processes (default: every core)")
-    p.add_argument("--eval-seeds", type=int, default=20, help="fresh seeds to report F on (default 20)")
+    p.add_argument("--workers", type=positive_int, default=None, help="processes (default: every core)")
+    p.add_argument("--eval-seeds", type=positive_int, default=20, help="fresh seeds to report F on (default 20)")
     p.add_argument(
         "--demos",
         nargs="?",
@@ -244,7 +255,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="learn from demonstrations instead of F: a demonstrations file, or none for the shipped ones",
     )
-    p.add_argument("--iterations", type=int, default=50, help="apprenticeship-learning iterations (default 50)")
+    p.add_argument("--iterations", type=positive_int, default=50, help="apprenticeship iterations (default 50)")
     p.add_argument("--solver", choices=("svm", "projection", "max_margin"), default="svm")
     p.set_defaults(func=cmd_design)
     return ap
@@ -252,9 +263,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if getattr(args, "budget", 1) < 1:
-        print("swarm-demo: error: --budget must be at least 1.", file=sys.stderr)
-        return 2
     try:
         args.func(args)
     except SwarmError as e:

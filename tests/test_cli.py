@@ -63,6 +63,20 @@ def test_bad_input_gets_one_clear_error(argv, message, capsys):
     assert message in err and "Traceback" not in err
 
 
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["run", "aac", "--controller", "exploration", "--workers", "0"], "--workers: must be >= 1"),
+        (["design", "aac", "--budget", "-3", "--out", "x"], "--budget: must be >= 1"),
+        (["design", "aac", "--demos", "--iterations", "two", "--out", "x"], "--iterations: must be a whole number"),
+    ],
+)
+def test_bad_counts_fail_at_the_command_line(argv, message, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2 and message in capsys.readouterr().err
+
+
 def test_parse_seeds():
     assert parse_seeds("1-3") == [1, 2, 3] and parse_seeds("5") == [5] and parse_seeds("1,4-5") == [1, 4, 5]
 
