@@ -24,7 +24,7 @@ import threading
 import time
 from collections.abc import Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -80,7 +80,6 @@ class EvaluatorStats:
     simulation_s: float = 0.0
     wall_s: float = 0.0
     calls: int = 0
-    per_call: list[float] = field(default_factory=list, repr=False)
 
 
 class Evaluator:

@@ -47,15 +47,6 @@ class Circle:
         d = np.linalg.norm(xy - np.asarray(self.center), axis=-1)
         return np.maximum(d - self.radius, 0.0)
 
-    def nearest_point(self, xy: np.ndarray) -> np.ndarray:
-        """The patch's point nearest to each of the points (..., 2)."""
-        c = np.asarray(self.center)
-        d = xy - c
-        n = np.linalg.norm(d, axis=-1, keepdims=True)
-        outside = n > self.radius
-        scale = np.where(outside, self.radius / np.maximum(n, 1e-12), 1.0)
-        return c + d * scale
-
     def scaled(self, k: float) -> Circle:
         return dataclasses.replace(self, center=_mul(self.center, k), radius=self.radius * k)
 
@@ -82,14 +73,6 @@ class Rectangle:
     def distance(self, xy: np.ndarray) -> np.ndarray:
         loc = np.abs(self._local(xy)) - np.asarray(self.size) / 2
         return np.linalg.norm(np.maximum(loc, 0.0), axis=-1)
-
-    def nearest_point(self, xy: np.ndarray) -> np.ndarray:
-        half = np.asarray(self.size) / 2
-        loc = np.clip(self._local(xy), -half, half)
-        c, s = math.cos(self.angle), math.sin(self.angle)
-        return np.asarray(self.center) + np.stack(
-            [loc[..., 0] * c - loc[..., 1] * s, loc[..., 0] * s + loc[..., 1] * c], -1
-        )
 
     def corners(self) -> np.ndarray:
         """The 4 corners (4, 2), counter-clockwise."""
