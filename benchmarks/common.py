@@ -6,10 +6,10 @@ import time
 from pathlib import Path
 
 from designers.base import MissionObjective, load_controller
-from designers.evaluator import Evaluator
+from designers.evaluator import FRESH_SEEDS_START, Evaluator
 from designers.store import DesignStore
 
-FRESH = 10**6  # fresh seeds start here; designers draw theirs from their own generators
+FRESH = FRESH_SEEDS_START  # the same fresh seeds as `swarm-demo design` reports F on
 
 
 def designed(mission, name: str, budget: int, seed: int, ev: Evaluator, runs: Path):

@@ -35,6 +35,11 @@ from swarm_envs.mission import Mission
 MAX_BATCH = 64  # arenas per engine batch: the engine's sweet spot (benchmarks/engine.py)
 MIN_BATCH = 16
 
+# Where the seeds that score a finished design begin (the CLI's fresh_scores.json, the benchmarks'
+# tables). Designers draw their own seeds uniformly from [0, 2**31), so 20 such seeds meet one of
+# a 10,000-run design's with probability about 1e-4.
+FRESH_SEEDS_START = 10**6
+
 
 def batch_sizes(n_pairs: int, max_batch: int = MAX_BATCH) -> list[int]:
     """How ``n_pairs`` runs are cut into batches: a function of n_pairs only.

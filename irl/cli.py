@@ -198,8 +198,9 @@ def _design_from_demos(args: argparse.Namespace, mission: Any, design: Any, ev: 
 def _report_fresh(mission: Any, spec: Any, ev: Any, out: Path, n: int) -> None:
     """F of the designed controller over fresh seeds, never used while designing; saves both."""
     from designers.base import save_controller
+    from designers.evaluator import FRESH_SEEDS_START
 
-    seeds = list(range(10**6, 10**6 + n))
+    seeds = list(range(FRESH_SEEDS_START, FRESH_SEEDS_START + n))
     scores = ev.run([spec] * n, seeds).mission_scores
     summary = {"mission": mission.name, "seeds": seeds, "scores": scores.tolist(), "median": float(np.median(scores))}
     (out / "fresh_scores.json").write_text(json.dumps(summary, indent=2) + "\n")
