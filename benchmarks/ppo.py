@@ -57,8 +57,8 @@ def measure(mission_name: str, n_arenas: int, rollouts: int, engine_steps: int) 
 
     # the SB3 adapter with the design's reward, random actions
     cfg = PPOConfig(n_arenas=n_arenas)
-    reward = objective_reward(MissionObjective(), coverage_grid=cfg.coverage_grid)
-    env = SwarmSB3VecEnv(SwarmVecEnv(mission, n_arenas, reward_fn=reward, seed=0), divide_by_n=True)
+    reward = objective_reward(MissionObjective(), coverage_grid=cfg.coverage_grid, credit=cfg.credit)
+    env = SwarmSB3VecEnv(SwarmVecEnv(mission, n_arenas, reward_fn=reward, seed=0))
     env.reset()
     flat = actions.reshape(len(actions), n_arenas * N, 2)
     t0 = time.perf_counter()

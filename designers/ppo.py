@@ -31,9 +31,19 @@ The pieces, top to bottom:
   truncations: at the mission's end ``dones`` is True for every robot and each info holds
   ``TimeLimit.truncated = True`` and ``terminal_observation`` (that robot's final observation), so
   SB3 bootstraps through the time limit; ``obs`` already holds the new runs' first observations.
-  Each robot gets its arena's reward, divided by N when ``divide_by_n`` (the design's default: a
-  robot's return is then the swarm's objective per robot, and the B*N rewards of a step sum to the
-  B arenas' rewards).
+  Each robot gets the reward its reward_fn gives it (see *Credit* below); an arena's ``episode``
+  return is the mean return of its robots.
+- **Credit** (``PPOConfig.credit``): the rewards of an arena's N robots always sum to the arena's
+  reward. With ``"robot"`` (the default) each robot is rewarded for its own term of an objective
+  that sums over robots, a ``count`` (Homing: +1 when it enters the home disc, -1 when it leaves;
+  AAC, SAC: +1 for each step it spends on the target); an objective that is no such sum (CFA's
+  coverage, the IRL reward w . phi) is split equally, reward / N to each robot, as ``"swarm"``
+  does for every objective. Shared credit hides which robot earned a reward among twenty: on
+  Homing, PPO with ``"swarm"`` credit never learned to reach the disc (benchmarks/designs.py).
+- **Exploration** (``PPOConfig.use_sde``): SB3's generalised state-dependent exploration (gSDE),
+  whose noise is a function of the state redrawn every ``sde_sample_freq`` steps. Independent
+  Gaussian noise on each step's wheel speeds makes a robot jitter in place (it drifts ~25 cm in a
+  run), so on Homing no robot ever found the disc to learn from; with gSDE robots drive arcs.
 - **The controller family "ppo"** (``PPOPolicySpec``, ``PPOPolicy``): a saved SB3 model file, run with
   one batched ``model.predict(obs.reshape(-1, 22), deterministic=True)`` per control step.
 - **The designer** (``design``, ``PPOConfig``): budget in simulation runs, checkpoints, resume.
@@ -98,6 +108,7 @@ __all__ = [
 ]
 
 COVERAGE_GRID = 0.1  # m: the grid of CFA's shaping potential between the first and the last step
+CREDITS = ("robot", "swarm")  # how an arena's reward is shared among its robots (see PPOConfig.credit)
 # What must match for resume=True to continue a design (the budget may grow).
 _SAME_DESIGN = ("designer", "mission", "objective", "seed", "config")
 
@@ -108,13 +119,15 @@ _SAME_DESIGN = ("designer", "mission", "objective", "seed", "config")
 
 
 class PotentialReward:
-    """A ``SwarmVecEnv`` reward_fn: the per-arena increment of a potential Phi (B,) at every step.
+    """A ``SwarmVecEnv`` reward_fn: each robot's increment of a potential Phi at every step, (B, N).
 
     ``reset(engine)`` (called after every engine reset) stores Phi of the start; each call returns
     ``Phi(now) - Phi(previous step)``, so a run's rewards sum to ``Phi(final) - Phi(start)``.
-    Attributes after a call: ``start`` Phi of the run's start, ``value`` Phi now, and
-    ``final_value`` Phi of the last run's final state (set on the step that ends it). Subclasses
-    define ``potential(engine) -> (B,)``; instances are plain picklable objects.
+    Subclasses define ``potential(engine)``: per robot (B, N), each robot's term of Phi, or per
+    arena (B,), whose increment is split equally among the arena's robots (1/N each); either way
+    the robots' rewards sum to the arena's. Attributes after a call: ``start`` and ``value``, Phi
+    of the run's start and of now, and ``final_value`` (B,) the arenas' Phi of the last run's final
+    state (set on the step that ends it). Instances are plain picklable objects.
     """
 
     def __init__(self) -> None:
@@ -126,11 +139,12 @@ class PotentialReward:
         raise NotImplementedError
 
     def _phi(self, engine: Engine) -> np.ndarray:
-        phi = np.asarray(self.potential(engine), dtype=float).reshape(-1)
-        if phi.shape != (engine.n_arenas,):
+        phi = np.asarray(self.potential(engine), dtype=float)
+        B, N = engine.n_arenas, engine.n_robots
+        if phi.shape not in ((B,), (B, N)):
             raise ValueError(
-                f"{type(self).__name__}.potential must return one value per arena, shape ({engine.n_arenas},); "
-                f"got {phi.shape}."
+                f"{type(self).__name__}.potential must return one value per arena, shape ({B},), "
+                f"or per robot, shape ({B}, {N}); got {phi.shape}."
             )
         return phi
 
@@ -139,7 +153,7 @@ class PotentialReward:
         self.value = self.start.copy()
 
     def __call__(self, engine: Engine) -> np.ndarray:
-        if self.value is None or self.value.shape != (engine.n_arenas,):
+        if self.value is None or self.value.shape[0] != engine.n_arenas:
             raise RuntimeError(
                 f"{type(self).__name__} was called before reset(engine): the start's potential is unknown. "
                 "SwarmVecEnv calls reset after every engine reset; call it yourself when stepping an Engine."
@@ -148,7 +162,9 @@ class PotentialReward:
         reward = phi - self.value
         self.value = phi
         if engine.done:
-            self.final_value = phi.copy()
+            self.final_value = phi.sum(-1) if phi.ndim == 2 else phi.copy()
+        if reward.ndim == 1:  # an arena's potential: each robot gets an equal share
+            reward = np.repeat(reward[:, None] / engine.n_robots, engine.n_robots, axis=1)
         return reward
 
 
@@ -159,15 +175,30 @@ class MissionPotential(PotentialReward):
     Final-state F (Homing, CFA): F of the current positions, a dense shaping whose sum over a run
     is F - F(start). For CFA's coverage, steps strictly between the start and the end use
     ``coverage_estimate`` on a ``coverage_grid`` grid (cheap); t = 0 and the last step are exact.
+
+    ``per_robot``: a count F is a sum over robots, so Phi is given per robot: robot i's term is 1
+    while it is on the patch (final-state counts), or the steps it has spent there so far
+    (cumulative counts). The robots' Phi sum to F, so their rewards sum to the arena's.
     """
 
-    def __init__(self, coverage_grid: float = COVERAGE_GRID) -> None:
+    def __init__(self, coverage_grid: float = COVERAGE_GRID, *, per_robot: bool = False) -> None:
         super().__init__()
         self.coverage_grid = float(coverage_grid)
+        self.per_robot = bool(per_robot)
+        self._robot_steps: np.ndarray | None = None  # (B, N) steps on the patch so far (cumulative counts)
 
     def potential(self, engine: Engine) -> np.ndarray:
-        mission = engine.mission
-        if mission.objective.kind == "coverage" and 0 < engine.t < mission.steps:
+        mission, obj = engine.mission, engine.mission.objective
+        if self.per_robot and obj.kind == "count":
+            on = on_patch(mission, engine.positions, obj.patch).astype(float)  # (B, N)
+            if not obj.cumulative:
+                return on
+            if engine.t == 0 or self._robot_steps is None:  # potential() is called once per step
+                self._robot_steps = np.zeros_like(on)
+            else:
+                self._robot_steps = self._robot_steps + on
+            return self._robot_steps
+        if obj.kind == "coverage" and 0 < engine.t < mission.steps:
             return coverage_estimate(mission, engine.positions, self.coverage_grid)
         return engine.scores()
 
@@ -199,15 +230,20 @@ class OutcomePotential(PotentialReward):
         return self.objective(outcome)
 
 
-def objective_reward(objective: Objective | None = None, *, coverage_grid: float = COVERAGE_GRID) -> PotentialReward:
+def objective_reward(
+    objective: Objective | None = None, *, coverage_grid: float = COVERAGE_GRID, credit: str = "robot"
+) -> PotentialReward:
     """The reward_fn that makes a run's rewards sum to ``objective``'s value minus its start value.
 
     ``None`` or a ``MissionObjective``: ``MissionPotential`` (F's increments; shaped F for final-state
-    missions). An objective with ``of_positions`` (``FinalStateObjective``): ``PositionsPotential``.
-    Any other objective: ``OutcomePotential``.
+    missions), per robot for count objectives when ``credit="robot"``. An objective with
+    ``of_positions`` (``FinalStateObjective``): ``PositionsPotential``. Any other objective:
+    ``OutcomePotential``. Those two are split equally among the robots (``credit="swarm"``).
     """
+    if credit not in CREDITS:
+        raise DesignError(f"credit must be one of {CREDITS}, got {credit!r}.")
     if objective is None or isinstance(objective, MissionObjective):
-        return MissionPotential(coverage_grid)
+        return MissionPotential(coverage_grid, per_robot=credit == "robot")
     if callable(getattr(objective, "of_positions", None)):
         return PositionsPotential(objective)
     if callable(objective):
@@ -251,12 +287,13 @@ class SwarmSB3VecEnv(VecEnv):
     ``"terminal_observation"`` (robot k's last observation) and ``"TimeLimit.truncated": True`` (the
     run was cut by the time limit, not terminated: SB3 bootstraps from the terminal observation), and
     ``obs`` holds the new runs' first observations (the engine was reset on the same step). The info
-    of the first robot of each arena (k = b * N) also gets ``"episode"`` = {"r": return, "l": length,
+    of the first robot of each arena (k = b * N) also gets ``"episode"`` = {"r": return (the mean
+    return of the arena's robots), "l": length,
     "t": seconds} as SB3's ``Monitor`` writes it, so ``ep_info_buffer`` and ``rollout/ep_rew_mean``
     count arena-runs, not robots.
 
-    Every finished arena-run is also appended to ``finished`` (a list of dicts: ``return`` that
-    robot's return, ``F`` the mission's F, ``objective`` the reward's potential at the end, the design
+    Every finished arena-run is also appended to ``finished`` (a list of dicts: ``return`` the mean
+    return of its robots, ``F`` the mission's F, ``objective`` the reward's potential at the end, the design
     objective's value, if the reward_fn has ``final_value``); callers drain it.
 
     Seeds: ``seed(s)`` stages ``s`` for the next ``reset()``, as SB3 does, but the batch is seeded as
@@ -269,13 +306,11 @@ class SwarmSB3VecEnv(VecEnv):
     shared env and refuses a strict subset of indices (robots cannot differ).
     """
 
-    def __init__(self, env: SwarmVecEnv, *, divide_by_n: bool = False) -> None:
+    def __init__(self, env: SwarmVecEnv) -> None:
         if not isinstance(env, SwarmVecEnv):
             raise TypeError(f"SwarmSB3VecEnv wraps a swarm_envs.vector.SwarmVecEnv, got {type(env).__name__}.")
         self.env = env
         self.n_arenas, self.n_robots = env.n_arenas, env.n_robots
-        self.divide_by_n = bool(divide_by_n)
-        self.reward_scale = 1.0 / self.n_robots if divide_by_n else 1.0
         self.finished: list[dict[str, float]] = []
         self.last_seeds = np.zeros(self.n_arenas, np.int64)
         self._actions: np.ndarray | None = None
@@ -303,9 +338,7 @@ class SwarmSB3VecEnv(VecEnv):
             raise RuntimeError("step_wait() called without step_async(actions).")
         actions, self._actions = self._actions, None
         obs, rew, terminated, truncated, infos = self.env.step(actions.reshape(self.num_envs, 2))
-        arena_reward = rew.reshape(self.n_arenas, self.n_robots)[:, 0].astype(float) * self.reward_scale
-        rewards = (rew * np.float32(self.reward_scale)).astype(np.float32)
-        self._ep_return += arena_reward
+        self._ep_return += rew.reshape(self.n_arenas, self.n_robots).mean(1, dtype=float)
         self._ep_len += 1
         dones = terminated | truncated
         sb3_infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
@@ -328,7 +361,7 @@ class SwarmSB3VecEnv(VecEnv):
                 )
             self.last_seeds = np.asarray(infos["seeds"], np.int64)
             self._start_episode()
-        return obs, rewards, dones, sb3_infos
+        return obs, rew, dones, sb3_infos
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """Stage ``seed`` for the next ``reset()`` (None: a fresh one from entropy); returns it per robot."""
@@ -379,7 +412,7 @@ class SwarmSB3VecEnv(VecEnv):
         return out
 
     def __repr__(self) -> str:
-        return f"SwarmSB3VecEnv({self.env!r}, divide_by_n={self.divide_by_n})"
+        return f"SwarmSB3VecEnv({self.env!r})"
 
 
 def make_sb3_env(
@@ -389,20 +422,20 @@ def make_sb3_env(
     *,
     reward_fn: Callable[[Engine], np.ndarray] | None = None,
     seed: int | None = None,
-    divide_by_n: bool = False,
+    credit: str = "robot",
     coverage_grid: float = COVERAGE_GRID,
     **overrides: Any,
 ) -> SwarmSB3VecEnv:
     """An SB3 VecEnv of ``n_arenas`` x N robots of ``mission`` (overrides: duration, swarm_size, ...).
 
-    The reward is ``reward_fn`` if given, else ``objective_reward(objective)``: the mission's F (its
-    increments, or its potential-based shaping for final-state missions) when ``objective`` is None.
-    ``seed`` seeds the first reset.
+    The reward is ``reward_fn`` if given, else ``objective_reward(objective, credit=credit)``: the
+    mission's F (its increments, or its potential-based shaping for final-state missions) when
+    ``objective`` is None, each robot credited with its own share. ``seed`` seeds the first reset.
     """
     if reward_fn is None:
-        reward_fn = objective_reward(objective, coverage_grid=coverage_grid)
+        reward_fn = objective_reward(objective, coverage_grid=coverage_grid, credit=credit)
     env = SwarmVecEnv(mission, n_arenas, reward_fn=reward_fn, seed=seed, **overrides)
-    return SwarmSB3VecEnv(env, divide_by_n=divide_by_n)
+    return SwarmSB3VecEnv(env)
 
 
 # --------------------------------------------------------------------------------------------
@@ -574,8 +607,14 @@ class PPOConfig:
     """Hidden layers of the policy network and (separately) of the value network, tanh activations."""
     log_std_init: float = 0.0
     """Initial log standard deviation of the Gaussian policy."""
-    divide_by_n: bool = True
-    """Give each robot its arena's reward divided by N (a robot's return = the objective per robot)."""
+    credit: str = "robot"
+    """How an arena's reward is shared among its robots (module docs, *Credit*): "robot", each its own
+    term of a count objective (others split equally), or "swarm", always split equally (1/N each)."""
+    use_sde: bool = True
+    """Explore with gSDE (state-dependent noise held for ``sde_sample_freq`` steps) instead of
+    independent per-step Gaussian noise (module docs, *Exploration*)."""
+    sde_sample_freq: int = 16
+    """Control steps between gSDE's noise redraws (1.6 s); -1: once per rollout."""
     normalize_reward: bool = True
     """Scale rewards by a running std of the discounted return (SB3 VecNormalize, observations untouched,
     so the saved model alone is the controller). Its statistics are checkpointed for resuming."""
@@ -629,7 +668,9 @@ _CONSTRAINTS: dict[str, tuple[Callable[[Any], bool], str]] = {
         "a tuple of layer widths (ints >= 1), e.g. (64, 64)",
     ),
     "log_std_init": (_is_real, "a float"),
-    "divide_by_n": (lambda v: isinstance(v, bool), "True or False"),
+    "credit": (lambda v: v in CREDITS, f"one of {CREDITS}"),
+    "use_sde": (lambda v: isinstance(v, bool), "True or False"),
+    "sde_sample_freq": (lambda v: _is_int(v) and (v >= 1 or v == -1), "an int >= 1, or -1"),
     "normalize_reward": (lambda v: isinstance(v, bool), "True or False"),
     "coverage_grid": (lambda v: _is_real(v) and 0 < v <= 0.5, "a float in (0, 0.5] (metres)"),
     "checkpoint_every": (lambda v: _is_int(v) and v >= 1, "an int >= 1 (simulation runs)"),
@@ -760,10 +801,8 @@ def design(
         torch.set_num_threads(config.torch_threads)
     try:
         # --- the environment and the model ------------------------------------------------------
-        reward_fn = objective_reward(objective, coverage_grid=config.coverage_grid)
-        adapter = SwarmSB3VecEnv(
-            SwarmVecEnv(mission, config.n_arenas, reward_fn=reward_fn), divide_by_n=config.divide_by_n
-        )
+        reward_fn = objective_reward(objective, coverage_grid=config.coverage_grid, credit=config.credit)
+        adapter = SwarmSB3VecEnv(SwarmVecEnv(mission, config.n_arenas, reward_fn=reward_fn))
         if state is None:
             model = new_model(adapter, config, _seed_int(seed, _TORCH_SEED, 0))
             venv = model.get_env()
@@ -848,6 +887,8 @@ def new_model(adapter: SwarmSB3VecEnv, config: PPOConfig, seed: int) -> PPO:
         clip_range=config.clip_range,
         ent_coef=config.ent_coef,
         vf_coef=config.vf_coef,
+        use_sde=config.use_sde,
+        sde_sample_freq=config.sde_sample_freq,
         max_grad_norm=config.max_grad_norm,
         policy_kwargs={
             "net_arch": list(config.net_arch),

@@ -36,8 +36,12 @@ out = Path(sys.argv[2] if len(sys.argv) > 2 else "homing_ppo.zip").resolve()
 torch.set_num_threads(1)
 
 # 8 arenas x 20 robots = 160 robots per env step; 20 s runs (the mission file says 180 s).
-env = make_sb3_env("homing", n_arenas=8, duration=20, seed=0, divide_by_n=True)
-model = PPO("MlpPolicy", env, n_steps=50, batch_size=2000, n_epochs=5, seed=0, device="cpu", verbose=0)
+# Each robot is rewarded for its own arrival on the home disc (credit="robot", the default).
+env = make_sb3_env("homing", n_arenas=8, duration=20, seed=0)
+# gSDE: exploration noise held for 16 steps, so that robots drive arcs instead of jittering in place.
+model = PPO(
+    "MlpPolicy", env, n_steps=50, batch_size=2000, n_epochs=5, use_sde=True, sde_sample_freq=16, seed=0, device="cpu"
+)
 
 mission = load_mission("homing", duration=20)
 seeds = list(range(100, 110))

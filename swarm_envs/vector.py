@@ -12,7 +12,7 @@ All of them run the same policy, as PPO with parameter sharing trains it.
 obs           float32 (B*N, 22): 8 proximity, 8 light, 3 ground, n, attraction x, y (SPEC §1)
 actions       (B*N, 2) left and right wheel velocity in [-1, 1] (fractions of 0.12 m/s); values
               outside are clipped, wrong shape or NaN raise ActionError
-rewards       float32 (B*N,): every robot gets its arena's reward (``reward_fn``)
+rewards       float32 (B*N,): ``reward_fn``'s, every robot its arena's (B,) or its own (B, N)
 terminated    bool (B*N,), always False: no mission ends early
 truncated     bool (B*N,), True for every robot at the mission's time limit (all arenas together)
 infos         dict of arrays; see ``SwarmVecEnv.step``
@@ -51,7 +51,8 @@ MissionLike: TypeAlias = str | Path | Mission
 Seed: TypeAlias = int | Sequence[int] | None
 """A reset seed: one int for the whole batch, one int per arena, or None for fresh entropy."""
 RewardFn: TypeAlias = Callable[[Engine], np.ndarray]
-"""Called after every engine step; returns one reward per arena, shape (B,). See ``MissionReward``."""
+"""Called after every engine step; returns the arenas' rewards (B,), which every robot of an arena
+gets, or each robot's own (B, N). See ``MissionReward``."""
 VecObs: TypeAlias = np.ndarray  # float32 (B*N, 22)
 VecStepReturn: TypeAlias = tuple[VecObs, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]
 """(obs (B*N, 22), rewards (B*N,), terminated (B*N,), truncated (B*N,), infos)."""
@@ -209,11 +210,12 @@ class SwarmVecEnv:
     Args:
         mission: a shipped mission's name, a mission .toml path or a Mission.
         n_arenas: B, the arenas stepped together in one engine.
-        reward_fn: ``reward_fn(engine) -> (B,)`` called after every step, e.g. the mission's reward
-            plus potential-based shaping; it reads ``engine.positions`` (B, N, 2), ``engine.headings``,
-            ``engine.obs``, ``engine.t``, ``engine.done``, ``engine.scores()``. If it has a
-            ``reset(engine)`` method, that is called after every engine reset (to store the start's
-            potential). Default: ``MissionReward()``.
+        reward_fn: ``reward_fn(engine) -> (B,) or (B, N)`` called after every step, e.g. the mission's
+            reward plus potential-based shaping: (B,) gives every robot of arena b reward b, (B, N)
+            gives each robot its own (``designers.ppo`` credits robots this way); it reads
+            ``engine.positions`` (B, N, 2), ``engine.headings``, ``engine.obs``, ``engine.t``,
+            ``engine.done``, ``engine.scores()``. If it has a ``reset(engine)`` method, that is called
+            after every engine reset (to store the start's potential). Default: ``MissionReward()``.
         seed: seeds the first ``reset()`` if that gets none (see ``reset``).
         substeps: physics steps per control step (Engine's default 2).
         **overrides: mission overrides for ``load_mission`` (duration, swarm_size).
@@ -238,7 +240,7 @@ class SwarmVecEnv:
         if not isinstance(n_arenas, (int, np.integer)) or n_arenas < 1:
             raise ValueError(f"n_arenas must be an int >= 1, got {n_arenas!r}.")
         if reward_fn is not None and not callable(reward_fn):
-            raise TypeError(f"reward_fn must be callable as reward_fn(engine) -> (B,) rewards, got {reward_fn!r}.")
+            raise TypeError(f"reward_fn must be callable as reward_fn(engine) -> (B,) or (B, N), got {reward_fn!r}.")
         self.mission = resolve_mission(mission, **overrides)
         self.engine = Engine(self.mission, int(n_arenas), substeps=substeps)
         self.n_arenas = self.engine.n_arenas
@@ -283,12 +285,16 @@ class SwarmVecEnv:
         a = check_actions(actions, (self.num_envs, 2))
         eng = self.engine
         eng.step(a.reshape(self.n_arenas, self.n_robots, 2))
-        reward = np.asarray(self.reward_fn(eng), dtype=float)
-        if reward.shape != (self.n_arenas,):
+        reward = np.asarray(self.reward_fn(eng), dtype=np.float32)
+        if reward.shape == (self.n_arenas,):
+            rewards = np.repeat(reward, self.n_robots)
+        elif reward.shape == (self.n_arenas, self.n_robots):
+            rewards = reward.reshape(-1)
+        else:
             raise ValueError(
-                f"reward_fn must return one reward per arena, shape ({self.n_arenas},); got {reward.shape}."
+                f"reward_fn must return one reward per arena, shape ({self.n_arenas},), or per robot, "
+                f"shape ({self.n_arenas}, {self.n_robots}); got {reward.shape}."
             )
-        rewards = np.repeat(reward.astype(np.float32), self.n_robots)
         terminated = np.zeros(self.num_envs, bool)
         truncated = np.full(self.num_envs, eng.done)
         F = self.reward_fn.F.copy() if isinstance(self.reward_fn, MissionReward) else mission_return(eng)

@@ -48,7 +48,7 @@ from irl.features import landmark_features
 from swarm_envs.engine import Engine
 from swarm_envs.errors import ControllerError, DesignError
 from swarm_envs.mission import load_mission
-from swarm_envs.objectives import coverage_score
+from swarm_envs.objectives import coverage_score, on_patch
 from swarm_envs.vector import MissionReward, SwarmVecEnv
 
 torch.set_num_threads(1)
@@ -107,8 +107,19 @@ def test_adapter_reset_step_shapes_and_spaces() -> None:
     assert obs.shape == (40, 22) and rewards.shape == (40,) and rewards.dtype == np.float32
     assert dones.shape == (40,) and dones.dtype == bool and not dones.any()
     assert len(infos) == 40 and all(i == {} for i in infos)
-    # every robot of an arena gets its arena's reward
-    assert np.all(rewards.reshape(2, 20) == rewards.reshape(2, 20)[:, :1])
+    # credit="robot": each robot is rewarded for its own step on AAC's black disc (0 or 1) ...
+    mission, engine = env.env.mission, env.env.engine
+    on = on_patch(mission, engine.positions, mission.objective.patch)
+    np.testing.assert_array_equal(rewards.reshape(2, 20), on)
+    # ... credit="swarm": every robot gets an equal share; either way an arena's rewards sum to its F
+    shared = make_sb3_env("aac", n_arenas=2, duration=1, seed=0, credit="swarm")
+    shared.reset()
+    _, rewards, _, _ = shared.step(random_actions(40, np.random.default_rng(0)))
+    share = np.broadcast_to(shared.env.engine.scores()[:, None] / 20, (2, 20))
+    np.testing.assert_allclose(rewards.reshape(2, 20), share, rtol=1e-6)
+    np.testing.assert_array_equal(shared.env.engine.scores(), on.sum(1))
+    with pytest.raises(DesignError, match="credit"):
+        make_sb3_env("aac", n_arenas=2, duration=1, credit="team")
 
 
 def test_adapter_seed_is_staged_for_the_next_reset() -> None:
@@ -232,7 +243,7 @@ def run_episode(env: SwarmVecEnv, seed: int, actions=None):
     while True:
         a = random_actions(env.num_envs, rng) if actions is None else actions(obs)
         obs, rew, _, trunc, infos = env.step(a)
-        total += rew.reshape(env.n_arenas, env.n_robots)[:, 0].astype(float)
+        total += rew.reshape(env.n_arenas, env.n_robots).sum(1, dtype=float)  # robots' shares sum to the arena's
         if trunc.all():
             return total, start, infos
 
@@ -247,18 +258,26 @@ def test_homing_shaping_telescopes_to_F_minus_its_start() -> None:
     ring = center + 0.3 * np.stack([np.cos(angles), np.sin(angles)], -1)
     start = np.broadcast_to(ring, (4, 20, 2)) + rng.uniform(-0.04, 0.04, (4, 20, 2))
     engine.reset([1, 2, 3, 4], positions=start)
-    reward = MissionPotential()
-    reward.reset(engine)
+    shared, own = MissionPotential(), MissionPotential(per_robot=True)
+    shared.reset(engine)
+    own.reset(engine)
     f0 = engine.scores().copy()
-    total, changed = np.zeros(4), 0
+    on0 = on_patch(mission, engine.positions, mission.objective.patch)
+    total, total_own, changed = np.zeros((4, 20)), np.zeros((4, 20)), 0
     while not engine.done:
         engine.step(rng.uniform(-1, 1, (4, 20, 2)))
-        r = reward(engine)
+        r, r_own = shared(engine), own(engine)
         changed += int(np.any(r != 0))
         total += r
+        total_own += r_own
     assert changed > 0 and f0.max() > 0  # the shaping is dense, not one reward at the end
-    np.testing.assert_allclose(total, engine.scores() - f0, atol=1e-9)
-    np.testing.assert_allclose(reward.final_value, engine.scores())
+    np.testing.assert_allclose(total.sum(1), engine.scores() - f0, atol=1e-9)
+    np.testing.assert_allclose(shared.final_value, engine.scores())
+    # per robot: +1 on entering the disc, -1 on leaving, so each robot's sum is its own change
+    on = on_patch(mission, engine.positions, mission.objective.patch)
+    np.testing.assert_array_equal(total_own, on.astype(float) - on0)
+    assert np.abs(total_own).max() == 1 and np.any(total_own != total)
+    np.testing.assert_allclose(own.final_value, engine.scores())
 
 
 def test_final_state_objective_shaping_telescopes() -> None:
@@ -278,7 +297,24 @@ def test_cumulative_F_rewards_are_its_increments() -> None:
     env = SwarmVecEnv(mission, 2, reward_fn=objective_reward(MissionObjective()))
     total, _, infos = run_episode(env, seed=2, actions=lambda obs: np.zeros((40, 2)))
     assert infos["final_F"].max() > 0
-    np.testing.assert_allclose(total, infos["final_F"], atol=1e-4)
+    np.testing.assert_array_equal(total, infos["final_F"])  # per robot (0/1 a step), summed: exact
+
+
+def test_cumulative_per_robot_rewards_count_each_robots_steps_on_the_target() -> None:
+    mission = load_mission("aac", duration=4)
+    engine = Engine(mission, 2)
+    engine.reset([3, 4])
+    reward = objective_reward(MissionObjective())  # credit="robot"
+    reward.reset(engine)
+    rng = np.random.default_rng(0)
+    total, steps_on = np.zeros((2, 20)), np.zeros((2, 20))
+    while not engine.done:
+        engine.step(rng.uniform(-1, 1, (2, 20, 2)))
+        total += reward(engine)
+        steps_on += on_patch(mission, engine.positions, mission.objective.patch)
+    assert steps_on.max() > 0 and steps_on.min() == 0
+    np.testing.assert_array_equal(total, steps_on)
+    np.testing.assert_array_equal(total.sum(1), engine.scores())
 
 
 def test_cfa_coarse_potential_telescopes_to_exact_F() -> None:
@@ -476,9 +512,9 @@ def test_design_with_a_final_state_objective_and_no_out_dir() -> None:
     [
         ("n_arenas", 0), ("n_steps", 1.5), ("batch_size", 1), ("n_epochs", 0), ("learning_rate", -1.0),
         ("gamma", 1.5), ("gae_lambda", 2.0), ("clip_range", 0), ("ent_coef", -0.1), ("vf_coef", float("nan")),
-        ("max_grad_norm", 0), ("net_arch", (64, 0)), ("log_std_init", "x"), ("divide_by_n", 1),
-        ("normalize_reward", None), ("coverage_grid", 0), ("checkpoint_every", 0), ("eval_runs", -1),
-        ("device", "tpu"), ("torch_threads", 0),
+        ("max_grad_norm", 0), ("net_arch", (64, 0)), ("log_std_init", "x"), ("credit", "team"), ("use_sde", 1),
+        ("sde_sample_freq", 0), ("normalize_reward", None), ("coverage_grid", 0), ("checkpoint_every", 0),
+        ("eval_runs", -1), ("device", "tpu"), ("torch_threads", 0),
     ],
 )  # fmt: skip
 def test_config_rejects_every_bad_parameter(field: str, bad) -> None:
