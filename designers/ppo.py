@@ -186,6 +186,7 @@ class MissionPotential(PotentialReward):
         self.coverage_grid = float(coverage_grid)
         self.per_robot = bool(per_robot)
         self._robot_steps: np.ndarray | None = None  # (B, N) steps on the patch so far (cumulative counts)
+        self._counted_t = -1  # the engine step _robot_steps includes
 
     def potential(self, engine: Engine) -> np.ndarray:
         mission, obj = engine.mission, engine.mission.objective
@@ -193,10 +194,11 @@ class MissionPotential(PotentialReward):
             on = on_patch(mission, engine.positions, obj.patch).astype(float)  # (B, N)
             if not obj.cumulative:
                 return on
-            if engine.t == 0 or self._robot_steps is None:  # potential() is called once per step
+            if engine.t == 0 or self._robot_steps is None:
                 self._robot_steps = np.zeros_like(on)
-            else:
+            elif engine.t != self._counted_t:  # count each step once, however often Phi is asked
                 self._robot_steps = self._robot_steps + on
+            self._counted_t = engine.t
             return self._robot_steps
         if obj.kind == "coverage" and 0 < engine.t < mission.steps:
             return coverage_estimate(mission, engine.positions, self.coverage_grid)

@@ -1,6 +1,7 @@
 """The engine: sensors against hand-computed cases, physics, objectives, determinism."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -235,3 +236,20 @@ def test_bad_actions_and_step_after_end():
     assert eng.done
     with pytest.raises(EpisodeOverError):
         eng.step(np.zeros((2, 20, 2)))
+
+
+def test_step_profile_benchmark_splits_the_whole_step() -> None:
+    import importlib.util
+
+    from swarm_envs import sensors
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "step_profile.py"
+    spec = importlib.util.spec_from_file_location("step_profile", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    original = sensors.sense
+    row = bench.profile(load_mission("aac", duration=2), "exploration", 2)
+    assert sensors.sense is original  # the timing wrapper is taken off again
+    parts = [row[k] for k in ("controller", "physics", "sensing", "engine")]
+    assert min(parts) > 0
+    assert sum(parts) == pytest.approx(row["total"])
