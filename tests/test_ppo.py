@@ -7,6 +7,7 @@ reward that a shared policy learns in a few thousand robot-steps.
 from __future__ import annotations
 
 import importlib.util
+import json
 import pickle
 import shutil
 import subprocess
@@ -32,6 +33,7 @@ from designers.base import (
 )
 from designers.evaluator import Evaluator
 from designers.ppo import (
+    UNTRAINED_MODEL,
     MissionPotential,
     OutcomePotential,
     PositionsPotential,
@@ -552,3 +554,18 @@ def test_benchmark_measures_a_row() -> None:
     spec.loader.exec_module(bench)
     row = bench.measure("homing", 1, rollouts=1, engine_steps=5)
     assert row["engine"] > 0 and row["vec"] > 0 and row["ppo"] > 0 and 0 < row["collect"] < 1
+
+
+def test_ablation_benchmark_trains_a_variant(tmp_path) -> None:
+    sys.path.insert(0, str(ROOT / "benchmarks"))  # the benchmark imports its sibling, common.py
+    try:
+        spec = importlib.util.spec_from_file_location("bench_ppo_ablation", ROOT / "benchmarks" / "ppo_ablation.py")
+        bench = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(bench)
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    model = Path(bench.train("homing", 1, 1, "swarm", False, tmp_path))
+    assert model.exists() and (model.parent / UNTRAINED_MODEL).exists()
+    config = json.loads((model.parent / "meta.json").read_text())["config"]
+    assert config["credit"] == "swarm" and config["use_sde"] is False
+    assert bench.train("homing", 1, 1, "swarm", False, tmp_path) == str(model)  # stored: reused
