@@ -38,12 +38,16 @@ The pieces, top to bottom:
   that sums over robots, a ``count`` (Homing: +1 when it enters the home disc, -1 when it leaves;
   AAC, SAC: +1 for each step it spends on the target); an objective that is no such sum (CFA's
   coverage, the IRL reward w . phi) is split equally, reward / N to each robot, as ``"swarm"``
-  does for every objective. Shared credit hides which robot earned a reward among twenty: on
-  Homing, PPO with ``"swarm"`` credit never learned to reach the disc (benchmarks/designs.py).
-- **Exploration** (``PPOConfig.use_sde``): SB3's generalised state-dependent exploration (gSDE),
-  whose noise is a function of the state redrawn every ``sde_sample_freq`` steps. Independent
-  Gaussian noise on each step's wheel speeds makes a robot jitter in place (it drifts ~25 cm in a
-  run), so on Homing no robot ever found the disc to learn from; with gSDE robots drive arcs.
+  does for every objective. Shared credit hides which robot earned a reward among twenty
+  (``benchmarks/ppo_ablation.py`` compares both).
+- **Exploration** (``PPOConfig.use_sde``, ``ent_coef``): SB3's generalised state-dependent
+  exploration (gSDE), whose noise is a function of the state redrawn every ``sde_sample_freq``
+  steps, and an entropy bonus that keeps it from collapsing. Independent N(0, 1) noise on each
+  step's wheel speeds makes a robot jitter in place: over a 180 s Homing run such robots moved
+  0.18 m from their start (median; 0.55 m at most), and none reached the disc, so there was nothing
+  to learn from; with gSDE robots drive arcs. Without the bonus the noise shrank within a few
+  hundred runs and Homing's policy forgot how to find the disc (mean F of its training runs fell
+  from 8.4 to 1.8 over 1,000 runs).
 - **The controller family "ppo"** (``PPOPolicySpec``, ``PPOPolicy``): a saved SB3 model file, run with
   one batched ``model.predict(obs.reshape(-1, 22), deterministic=True)`` per control step.
 - **The designer** (``design``, ``PPOConfig``): budget in simulation runs, checkpoints, resume.
@@ -575,7 +579,8 @@ register_family("ppo", PPOPolicySpec.from_json, PPOPolicy)
 
 @dataclass
 class PPOConfig:
-    """PPO with one policy shared by every robot. Defaults: SB3's PPO, but for the batch sizes.
+    """PPO with one policy shared by every robot. Defaults: SB3's PPO, but for the batch sizes and
+    exploration (gSDE, an entropy bonus) and per-robot credit (module docs).
 
     A rollout is ``n_steps`` control steps of ``n_arenas x N`` robots (8 x 20 x 128 = 20,480
     robot-steps); each update makes ``n_epochs`` passes over it in minibatches of ``batch_size``.
@@ -599,8 +604,8 @@ class PPOConfig:
     """GAE's lambda."""
     clip_range: float = 0.2
     """PPO's ratio clipping (constant)."""
-    ent_coef: float = 0.0
-    """Entropy bonus coefficient."""
+    ent_coef: float = 0.01
+    """Entropy bonus coefficient (SB3's default is 0): keeps the exploration noise from collapsing."""
     vf_coef: float = 0.5
     """Value-loss coefficient."""
     max_grad_norm: float = 0.5
