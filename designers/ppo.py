@@ -40,14 +40,14 @@ The pieces, top to bottom:
   coverage, the IRL reward w . phi) is split equally, reward / N to each robot, as ``"swarm"``
   does for every objective. Shared credit hides which robot earned a reward among twenty
   (``benchmarks/ppo_ablation.py`` compares both).
-- **Exploration** (``PPOConfig.use_sde``, ``ent_coef``): SB3's generalised state-dependent
+- **Exploration** (``PPOConfig.use_sde``, ``learn_std``): SB3's generalised state-dependent
   exploration (gSDE), whose noise is a function of the state redrawn every ``sde_sample_freq``
-  steps, and an entropy bonus that keeps it from collapsing. Independent N(0, 1) noise on each
-  step's wheel speeds makes a robot jitter in place: over a 180 s Homing run such robots moved
-  0.18 m from their start (median; 0.55 m at most), and none reached the disc, so there was nothing
-  to learn from; with gSDE robots drive arcs. Without the bonus the noise shrank within a few
-  hundred runs and Homing's policy forgot how to find the disc (mean F of its training runs fell
-  from 8.4 to 1.8 over 1,000 runs).
+  steps, at a fixed scale. Independent N(0, 1) noise on each step's wheel speeds makes a robot
+  jitter in place: over a 180 s Homing run such robots moved 0.18 m from their start (median; 0.55 m
+  at most), and none reached the disc, so there was nothing to learn from; with gSDE robots drive
+  arcs. When PPO also trained the noise's scale (SB3's default), it shrank within a few hundred runs
+  and Homing's policy forgot how to find the disc (1,000 runs: median F 0 on fresh seeds); an
+  entropy bonus of 0.01 instead made it grow until AAC's policy was back near its untrained F.
 - **The controller family "ppo"** (``PPOPolicySpec``, ``PPOPolicy``): a saved SB3 model file, run with
   one batched ``model.predict(obs.reshape(-1, 22), deterministic=True)`` per control step.
 - **The designer** (``design``, ``PPOConfig``): budget in simulation runs, checkpoints, resume.
@@ -579,8 +579,8 @@ register_family("ppo", PPOPolicySpec.from_json, PPOPolicy)
 
 @dataclass
 class PPOConfig:
-    """PPO with one policy shared by every robot. Defaults: SB3's PPO, but for the batch sizes and
-    exploration (gSDE, an entropy bonus) and per-robot credit (module docs).
+    """PPO with one policy shared by every robot. Defaults: SB3's PPO, but for the batch sizes,
+    exploration (gSDE at a fixed scale) and per-robot credit (module docs).
 
     A rollout is ``n_steps`` control steps of ``n_arenas x N`` robots (8 x 20 x 128 = 20,480
     robot-steps); each update makes ``n_epochs`` passes over it in minibatches of ``batch_size``.
@@ -604,8 +604,8 @@ class PPOConfig:
     """GAE's lambda."""
     clip_range: float = 0.2
     """PPO's ratio clipping (constant)."""
-    ent_coef: float = 0.01
-    """Entropy bonus coefficient (SB3's default is 0): keeps the exploration noise from collapsing."""
+    ent_coef: float = 0.0
+    """Entropy bonus coefficient."""
     vf_coef: float = 0.5
     """Value-loss coefficient."""
     max_grad_norm: float = 0.5
@@ -613,7 +613,10 @@ class PPOConfig:
     net_arch: tuple[int, ...] = (64, 64)
     """Hidden layers of the policy network and (separately) of the value network, tanh activations."""
     log_std_init: float = 0.0
-    """Initial log standard deviation of the Gaussian policy."""
+    """Log standard deviation of the exploration noise (of gSDE's noise weights with ``use_sde``)."""
+    learn_std: bool = False
+    """Train the noise's scale with the policy (SB3's default) instead of keeping it at
+    ``log_std_init`` (module docs, *Exploration*)."""
     credit: str = "robot"
     """How an arena's reward is shared among its robots (module docs, *Credit*): "robot", each its own
     term of a count objective (others split equally), or "swarm", always split equally (1/N each)."""
@@ -675,6 +678,7 @@ _CONSTRAINTS: dict[str, tuple[Callable[[Any], bool], str]] = {
         "a tuple of layer widths (ints >= 1), e.g. (64, 64)",
     ),
     "log_std_init": (_is_real, "a float"),
+    "learn_std": (lambda v: isinstance(v, bool), "True or False"),
     "credit": (lambda v: v in CREDITS, f"one of {CREDITS}"),
     "use_sde": (lambda v: isinstance(v, bool), "True or False"),
     "sde_sample_freq": (lambda v: _is_int(v) and (v >= 1 or v == -1), "an int >= 1, or -1"),
@@ -823,6 +827,7 @@ def design(
             else:
                 venv = adapter
             model = PPO.load(ck / model_file, env=venv, device=config.device)  # resets the env before learning
+            _fix_noise_scale(model, config)
             set_random_seed(_seed_int(seed, _TORCH_SEED, done))
             model.action_space.seed(_seed_int(seed, _TORCH_SEED, done))
         adapter.seed(_seed_int(seed, _ENV_SEED, done))  # fresh runs, a stream of their own per (seed, K)
@@ -882,7 +887,7 @@ def design(
 
 def new_model(adapter: SwarmSB3VecEnv, config: PPOConfig, seed: int) -> PPO:
     """An untrained PPO of ``config`` on ``adapter`` (wrapped in VecNormalize when the config asks)."""
-    return PPO(
+    model = PPO(
         "MlpPolicy",
         _wrap(adapter, config),
         learning_rate=config.learning_rate,
@@ -906,6 +911,14 @@ def new_model(adapter: SwarmSB3VecEnv, config: PPOConfig, seed: int) -> PPO:
         device=config.device,
         verbose=0,
     )
+    _fix_noise_scale(model, config)
+    return model
+
+
+def _fix_noise_scale(model: PPO, config: PPOConfig) -> None:
+    """Keep the exploration noise at exp(log_std_init) unless ``config.learn_std`` (Adam skips a
+    parameter without gradient). Not saved with the model, so it is applied again after a load."""
+    model.policy.log_std.requires_grad_(config.learn_std)
 
 
 def _wrap(adapter: SwarmSB3VecEnv, config: PPOConfig) -> VecEnv:

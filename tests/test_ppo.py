@@ -474,6 +474,21 @@ def test_design_writes_the_directory_and_resume_continues(tmp_path: Path) -> Non
     assert [r["episodes"] for r in resumed.history] == [2, 2, 0]
     assert np.isnan(resumed.history[-1]["mean_F"]) and "losses/value_loss" in resumed.history[-1]
     assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["model_0000005.zip", "vecnormalize_0000005.pkl"]
+    # the exploration noise kept its scale through training and resume (learn_std=False)
+    log_std = PPO.load(out / "model.zip", device="cpu").policy.log_std.detach()
+    torch.testing.assert_close(log_std, torch.full_like(log_std, TINY.log_std_init))
+
+
+def test_learn_std_trains_the_noise_scale_only_when_asked() -> None:
+    def log_std_after_training(learn_std: bool) -> torch.Tensor:
+        config = replace(TINY, learn_std=learn_std)
+        model = ppo.new_model(make_sb3_env("homing", n_arenas=2, duration=2, seed=0), config, seed=0)
+        model.learn(2 * config.rollout_size(20))
+        return model.policy.log_std.detach()
+
+    frozen, trained = log_std_after_training(False), log_std_after_training(True)
+    torch.testing.assert_close(frozen, torch.zeros_like(frozen))
+    assert (trained - frozen).abs().max() > 1e-4
 
 
 def test_interrupted_design_resumes_from_its_last_checkpoint(tmp_path: Path, monkeypatch) -> None:
@@ -514,8 +529,9 @@ def test_design_with_a_final_state_objective_and_no_out_dir() -> None:
     [
         ("n_arenas", 0), ("n_steps", 1.5), ("batch_size", 1), ("n_epochs", 0), ("learning_rate", -1.0),
         ("gamma", 1.5), ("gae_lambda", 2.0), ("clip_range", 0), ("ent_coef", -0.1), ("vf_coef", float("nan")),
-        ("max_grad_norm", 0), ("net_arch", (64, 0)), ("log_std_init", "x"), ("credit", "team"), ("use_sde", 1),
-        ("sde_sample_freq", 0), ("normalize_reward", None), ("coverage_grid", 0), ("checkpoint_every", 0),
+        ("max_grad_norm", 0), ("net_arch", (64, 0)), ("log_std_init", "x"), ("learn_std", 0), ("credit", "team"),
+        ("use_sde", 1), ("sde_sample_freq", 0), ("normalize_reward", None), ("coverage_grid", 0),
+        ("checkpoint_every", 0),
         ("eval_runs", -1), ("device", "tpu"), ("torch_threads", 0),
     ],
 )  # fmt: skip
