@@ -7,7 +7,7 @@ For each mission and number of arenas B (B x 20 robots per env step), one proces
 - vec env: the SB3 adapter (``designers.ppo.SwarmSB3VecEnv``) with the design's reward (the
   mission's F, shaped for Homing and CFA) and random actions;
 - PPO: ``PPO.learn`` with ``PPOConfig``'s defaults (n_steps 128, minibatches of 2048, 5 epochs,
-  [64, 64] tanh networks, reward normalisation), rollouts and updates included; ``collect`` is the
+  [64, 64] tanh networks, gSDE exploration, reward normalisation), rollouts and updates included; ``collect`` is the
   share of that time spent collecting rollouts (policy inference + stepping), the rest is updates.
 
     python benchmarks/ppo.py             # homing, aac, cfa at B = 8 and 32 (about 2 minutes)
@@ -108,7 +108,7 @@ def main() -> None:
         return
 
     env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    print("robot-steps per second, one core (PPOConfig defaults: 128-step rollouts, 5 epochs, [64, 64])")
+    print("robot-steps per second, one core (PPOConfig defaults: 128-step rollouts, 5 epochs, [64, 64], gSDE)")
     print(
         f"{'mission':<8}{'arenas':>7}{'robots':>7}{'engine':>12}{'vec env':>12}{'PPO learn':>12}"
         f"{'PPO/engine':>11}{'collect':>9}{'run (s)':>9}"

@@ -1,6 +1,6 @@
 """What makes the PPO baseline learn: credit (per robot or shared) x exploration (gSDE or per-step noise).
 
-    python benchmarks/ppo_ablation.py                       # Homing, 300 runs per variant (~15 min on 2 cores)
+    python benchmarks/ppo_ablation.py                       # Homing, 300 runs per variant (8 min on 2 cores)
     python benchmarks/ppo_ablation.py --mission aac --budget 500
 
 Trains the four variants of ``PPOConfig(credit=..., use_sde=...)`` with the same budget and seed
