@@ -289,7 +289,7 @@ class SwarmVecEnv:
         if reward.shape == (self.n_arenas,):
             rewards = np.repeat(reward, self.n_robots)
         elif reward.shape == (self.n_arenas, self.n_robots):
-            rewards = reward.reshape(-1)
+            rewards = reward.reshape(-1).copy()  # never a view of the reward_fn's own array
         else:
             raise ValueError(
                 f"reward_fn must return one reward per arena, shape ({self.n_arenas},), or per robot, "
