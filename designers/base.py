@@ -27,6 +27,7 @@ import numpy as np
 
 from swarm_envs.engine import RunOutcome
 from swarm_envs.errors import ControllerError, did_you_mean
+from swarm_envs.observation import OBS_SIZE
 
 __all__ = ["RunOutcome"]  # re-exported: the outcome of runs is the engine's
 
@@ -43,6 +44,20 @@ class Policy(Protocol):
 
     def act(self, obs: Observations) -> Actions:
         """Actions (B, N, 2) in [-1, 1] for observations (B, N, 22)."""
+
+
+def check_reset(seeds: Sequence[int], n_arenas: int) -> None:
+    """ValueError unless ``seeds`` holds one seed per arena (a policy's ``reset``)."""
+    if len(seeds) != n_arenas:
+        raise ValueError(f"reset needs one seed per arena ({n_arenas}), got {len(seeds)}.")
+
+
+def check_observations(obs: np.ndarray, n_arenas: int, n_robots: int | None) -> None:
+    """ValueError unless ``obs`` is (n_arenas, N, 22), N = ``n_robots`` as given to reset (if known)."""
+    if obs.ndim != 3 or obs.shape[0] != n_arenas or obs.shape[2] != OBS_SIZE:
+        raise ValueError(f"act expects observations of shape ({n_arenas}, N, {OBS_SIZE}), got {obs.shape}.")
+    if n_robots is not None and obs.shape[1] != n_robots:
+        raise ValueError(f"act expects {n_robots} robots (as given to reset), got {obs.shape[1]}.")
 
 
 class ControllerSpec(Protocol):

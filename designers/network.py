@@ -31,7 +31,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from designers.base import Actions, Observations, check_json_keys, register_family
+from designers.base import Actions, Observations, check_json_keys, check_observations, check_reset, register_family
 from swarm_envs.errors import ControllerError
 from swarm_envs.observation import ATTRACTION, GROUND, LIGHT, NEIGHBOURS, OBS_SIZE, PROXIMITY
 
@@ -165,17 +165,12 @@ class NetworkPolicy:
         self.n_robots: int | None = None
 
     def reset(self, n_robots: int, seeds: Sequence[int]) -> None:
-        if len(seeds) != len(self.specs):
-            raise ValueError(f"reset needs one seed per arena ({len(self.specs)}), got {len(seeds)}.")
+        check_reset(seeds, len(self.specs))
         self.n_robots = int(n_robots)
 
     def act(self, obs: Observations) -> Actions:
         obs = np.asarray(obs)
-        b = len(self.specs)
-        if obs.ndim != 3 or obs.shape[0] != b or obs.shape[2] != OBS_SIZE:
-            raise ValueError(f"act expects observations of shape ({b}, N, {OBS_SIZE}), got {obs.shape}.")
-        if self.n_robots is not None and obs.shape[1] != self.n_robots:
-            raise ValueError(f"act expects {self.n_robots} robots (as given to reset), got {obs.shape[1]}.")
+        check_observations(obs, len(self.specs), self.n_robots)
         # (B, N, 25) @ (B, 25, 2) -> (B, N, 2): every arena's network applied to all its robots at once.
         x = np.matmul(network_inputs(obs), self.weights)
         return outputs_to_actions(x).astype(np.float32)

@@ -84,6 +84,8 @@ from designers.base import (
     Observations,
     RunOutcome,
     check_json_keys,
+    check_observations,
+    check_reset,
     register_family,
 )
 from designers.store import open_design
@@ -548,17 +550,13 @@ class PPOPolicy:
         self.n_robots: int | None = None
 
     def reset(self, n_robots: int, seeds: Sequence[int]) -> None:
-        if len(seeds) != len(self.specs):
-            raise ValueError(f"reset needs one seed per arena ({len(self.specs)}), got {len(seeds)}.")
+        check_reset(seeds, len(self.specs))
         self.n_robots = int(n_robots)
 
     def act(self, obs: Observations) -> Actions:
         obs = np.asarray(obs, dtype=np.float32)
         B = len(self.specs)
-        if obs.ndim != 3 or obs.shape[0] != B or obs.shape[2] != OBS_SIZE:
-            raise ValueError(f"act expects observations of shape ({B}, N, {OBS_SIZE}), got {obs.shape}.")
-        if self.n_robots is not None and obs.shape[1] != self.n_robots:
-            raise ValueError(f"act expects {self.n_robots} robots (as given to reset), got {obs.shape[1]}.")
+        check_observations(obs, B, self.n_robots)
         N = obs.shape[1]
         if len(self.groups) == 1:
             actions, _ = self.models[self.groups[0][0]].predict(obs.reshape(-1, OBS_SIZE), deterministic=True)
