@@ -16,30 +16,21 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from common import FRESH
+from common import FRESH, designed
 
-from designers.base import MissionObjective
 from designers.evaluator import Evaluator
-from designers.ppo import UNTRAINED_MODEL, PPOConfig, PPOPolicySpec, design
-from designers.store import DesignStore
+from designers.ppo import UNTRAINED_MODEL, PPOConfig, PPOPolicySpec
 from swarm_envs.mission import load_mission
 
 VARIANTS = [("robot", True), ("robot", False), ("swarm", True), ("swarm", False)]
 
 
-def out_dir(runs: Path, mission: str, budget: int, seed: int, credit: str, sde: bool) -> Path:
-    return runs / f"{mission}-ppo-b{budget}-s{seed}-{credit}-{'gsde' if sde else 'gauss'}"
-
-
 def train(mission: str, budget: int, seed: int, credit: str, sde: bool, runs: Path) -> str:
-    out = out_dir(runs, mission, budget, seed, credit, sde)
-    model = out / "model.zip"
-    if not model.exists():
-        config = replace(PPOConfig(), credit=credit, use_sde=sde, eval_runs=0)
-        resume = out.exists() and DesignStore(out).has_state()
-        objective = MissionObjective()
-        design(mission, objective, budget, seed, None, out_dir=out, resume=resume, progress=False, config=config)
-    return str(model.resolve())
+    """The model file of one variant's design (stored under ``runs`` and reused)."""
+    config = replace(PPOConfig(), credit=credit, use_sde=sde, eval_runs=0)
+    tag = f"-{credit}-{'gsde' if sde else 'gauss'}"
+    spec, _ = designed(load_mission(mission), "ppo", budget, seed, None, runs, config=config, tag=tag)
+    return spec.model_path
 
 
 def main() -> None:

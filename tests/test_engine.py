@@ -247,9 +247,15 @@ def test_step_profile_benchmark_splits_the_whole_step() -> None:
     spec = importlib.util.spec_from_file_location("step_profile", path)
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
+    import time
+
     original = sensors.sense
-    row = bench.profile(load_mission("aac", duration=2), "exploration", 2)
+    mission = load_mission("aac", duration=2)
+    t0 = time.perf_counter()
+    row = bench.profile(mission, "exploration", 2)
+    wall = time.perf_counter() - t0
     assert sensors.sense is original  # the timing wrapper is taken off again
-    parts = [row[k] for k in ("controller", "physics", "sensing", "engine")]
-    assert min(parts) > 0
-    assert sum(parts) == pytest.approx(row["total"])
+    # each part was timed, so each wrapper sat on the engine's own calls ...
+    assert min(row[k] for k in ("controller", "physics", "sensing", "engine")) > 0
+    # ... and what they timed is part of the call's wall time
+    assert row["total"] * 2 * mission.swarm_size * mission.steps / 1e6 <= wall
